@@ -1,0 +1,128 @@
+"""Calibration board geometry (design.md 4.1) in the board frame.
+
+Board frame: origin at the first inner corner (the first corner of OpenCV's detection order, which
+armcal makes consistent), x along a row of inner corners (columns index i), y down the columns
+(rows index j), z = x cross y, pointing out of the board's back (away from a camera that sees the
+printed side). Corner ``k`` sits at ``square_size * (k % cols, k // cols, 0)`` where ``cols`` is the
+number of inner corners per row. For ChArUco boards ``cols = squares[0] - 1`` and the corner id is
+OpenCV's ChArUco corner id.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from solver.errors import InputError
+
+ARUCO_DICTIONARIES = (
+    "DICT_4X4_50", "DICT_4X4_100", "DICT_4X4_250", "DICT_4X4_1000",
+    "DICT_5X5_50", "DICT_5X5_100", "DICT_5X5_250", "DICT_5X5_1000",
+    "DICT_6X6_50", "DICT_6X6_100", "DICT_6X6_250", "DICT_6X6_1000",
+    "DICT_7X7_50", "DICT_7X7_100", "DICT_7X7_250", "DICT_7X7_1000",
+    "DICT_ARUCO_ORIGINAL",
+)
+
+
+@dataclass(frozen=True)
+class BoardSpec:
+    """A checkerboard or ChArUco board.
+
+    Attributes:
+        type: ``"checkerboard"`` or ``"charuco"``.
+        inner_corners: (columns, rows) of inner corners. For ChArUco it is derived from
+            ``squares`` as (squares[0] - 1, squares[1] - 1).
+        square_size: side of one square in metres, as measured by the user.
+        squares: ChArUco only: (columns, rows) of squares.
+        marker_size: ChArUco only: side of an ArUco marker in metres.
+        dictionary: ChArUco only: OpenCV predefined dictionary name, e.g. ``"DICT_6X6_250"``.
+    """
+
+    type: str
+    inner_corners: tuple[int, int]
+    square_size: float
+    squares: tuple[int, int] | None = None
+    marker_size: float | None = None
+    dictionary: str | None = None
+
+    @property
+    def n_corners(self) -> int:
+        """Number of inner corners (= possible corner ids)."""
+        return self.inner_corners[0] * self.inner_corners[1]
+
+    def corner_points(self, square_size: float | None = None) -> np.ndarray:
+        """(N, 3) float64 corner positions in the board frame, metres, in corner-id order.
+
+        ``square_size`` overrides the nominal size (the solver refines it).
+        """
+        s = self.square_size if square_size is None else float(square_size)
+        cols, rows = self.inner_corners
+        k = np.arange(cols * rows)
+        return np.stack([(k % cols) * s, (k // cols) * s, np.zeros(k.size)], axis=1).astype(float)
+
+    def to_dict(self) -> dict:
+        """The design.md 4.1 mapping for this board (YAML-ready, plain Python types)."""
+        d: dict = {"type": self.type}
+        if self.type == "checkerboard":
+            d["inner_corners"] = list(self.inner_corners)
+            d["square_size"] = float(self.square_size)
+        else:
+            d["squares"] = list(self.squares or ())
+            d["square_size"] = float(self.square_size)
+            d["marker_size"] = float(self.marker_size or 0.0)
+            d["dictionary"] = self.dictionary
+        return d
+
+
+def _int_pair(value, key: str, where: str) -> tuple[int, int]:
+    if (not isinstance(value, (list, tuple)) or len(value) != 2
+            or not all(isinstance(v, int) and not isinstance(v, bool) for v in value)):
+        raise InputError(f"{where}: '{key}' must be a list of two integers [columns, rows], "
+                         f"got {value!r}")
+    if min(value) < 2:
+        raise InputError(f"{where}: '{key}' must be at least [2, 2], got {list(value)}")
+    return int(value[0]), int(value[1])
+
+
+def _positive_length(value, key: str, where: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise InputError(f"{where}: '{key}' must be a number in metres, got {value!r}")
+    v = float(value)
+    if not np.isfinite(v) or v <= 0:
+        raise InputError(f"{where}: '{key}' must be a positive length in metres, got {value!r}")
+    if v > 1.0:
+        raise InputError(f"{where}: '{key}' = {value!r} looks like millimetres; "
+                         "board sizes are in metres (e.g. 0.025)")
+    return v
+
+
+def board_from_dict(data, where: str = "board") -> BoardSpec:
+    """Validate a design.md 4.1 mapping into a :class:`BoardSpec`.
+
+    ``where`` names the source (a file path) in error messages. Raises :class:`InputError`.
+    """
+    if not isinstance(data, dict):
+        raise InputError(f"{where}: expected a mapping with 'type', got {type(data).__name__}")
+    kind = data.get("type")
+    if kind not in ("checkerboard", "charuco"):
+        raise InputError(f"{where}: 'type' must be 'checkerboard' or 'charuco', got {kind!r}")
+    square = _positive_length(data.get("square_size"), "square_size", where)
+    if kind == "checkerboard":
+        if "inner_corners" not in data:
+            raise InputError(f"{where}: checkerboard needs 'inner_corners: [columns, rows]'")
+        inner = _int_pair(data["inner_corners"], "inner_corners", where)
+        return BoardSpec("checkerboard", inner, square)
+    for key in ("squares", "marker_size", "dictionary"):
+        if key not in data:
+            raise InputError(f"{where}: charuco board needs '{key}'")
+    squares = _int_pair(data["squares"], "squares", where)
+    marker = _positive_length(data["marker_size"], "marker_size", where)
+    if marker >= square:
+        raise InputError(f"{where}: marker_size {marker} must be smaller than square_size {square}")
+    dictionary = data["dictionary"]
+    if dictionary not in ARUCO_DICTIONARIES:
+        raise InputError(f"{where}: unknown ArUco dictionary {dictionary!r}; expected one of "
+                         f"{', '.join(ARUCO_DICTIONARIES)}")
+    return BoardSpec("charuco", (squares[0] - 1, squares[1] - 1), square, squares, marker,
+                     dictionary)
