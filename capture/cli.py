@@ -1,0 +1,62 @@
+"""The ``armcal`` command line: the composition root.
+
+This is the only module that turns :class:`~solver.errors.ArmcalError` into exit codes and the
+only place that chooses real or simulated drivers. Exit codes: 0 success, 1 a device/safety/
+validation failure, 2 bad input or degenerate data (also typer's own usage errors), 130 Ctrl-C.
+"""
+
+from __future__ import annotations
+
+import functools
+import sys
+from pathlib import Path
+
+import typer
+from rich.console import Console
+
+from solver.errors import ArmcalError
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+                  help="Camera-to-robot calibration for Universal Robots cells.")
+console = Console()
+err_console = Console(stderr=True)
+
+
+def handle_errors(func):
+    """Run a command, turning armcal errors into one line on stderr and an exit code."""
+
+    @functools.wraps(func)
+    def wrapper(*args, **kwargs):
+        try:
+            return func(*args, **kwargs)
+        except ArmcalError as exc:
+            err_console.print(f"[bold red]error:[/] {exc}", highlight=False, soft_wrap=True)
+            raise typer.Exit(exc.exit_code) from None
+        except KeyboardInterrupt:
+            err_console.print("interrupted", highlight=False)
+            raise typer.Exit(130) from None
+
+    return wrapper
+
+
+def warn(message: str) -> None:
+    """One warning line on stderr."""
+    err_console.print(f"[yellow]warning:[/] {message}", highlight=False, soft_wrap=True)
+
+
+def register() -> None:
+    """Attach every command group to ``app`` (imports kept lazy for a fast ``--help``)."""
+    from capture import cli_offline  # noqa: F401  (registers import, detect, intrinsics)
+
+
+def main() -> None:
+    """Console-script entry point."""
+    register()
+    app(prog_name="armcal")
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
+
+
+__all__ = ["app", "console", "err_console", "handle_errors", "main", "warn", "Path"]
