@@ -46,7 +46,7 @@ def warn(message: str) -> None:
 
 def register() -> None:
     """Attach every command group to ``app`` (imports kept lazy for a fast ``--help``)."""
-    from capture import cli_offline  # noqa: F401  (registers import, detect, intrinsics)
+    from capture import cli_check, cli_offline  # noqa: F401  (each module registers commands)
 
 
 def main() -> None:

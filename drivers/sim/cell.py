@@ -1,0 +1,318 @@
+"""A simulated cell: its ground truth, its settings as read from a cell config, and the factory
+that builds one :class:`~drivers.sim.arm.SimArm` and one :class:`~drivers.sim.camera.SimCamera`
+sharing it.
+
+:meth:`SimCellSettings.from_dict` reads a mapping laid out like a cell config file
+(``configs/sim_cell.yaml``); only these keys are read (others, such as ``robot.driver`` or
+``robot.settle``, belong to the capture side and are ignored here)::
+
+    setup: eye-to-hand                 # or eye-in-hand
+    board: {...}                       # design.md 4.1, the NOMINAL board as the user measured it
+    robot:
+      limits: {workspace_min: [x, y, z], workspace_max: [x, y, z], max_speed: ..., ...}
+      start_pose: [x, y, z, rx, ry, rz]   # UR pose (m, rad); the sim arm starts there
+      sim: {tcp_offset, shoulder, reach_min, reach_max, noise_translation_m,
+            noise_rotation_rad, time_scale, speed_slider, link_timeout_s, fault, initial_pose}
+    camera:
+      sim: {width, height, fps, buffers, latency_s, blur_sigma_px, noise_std, exposure,
+            light_gradient, background, supersample, stale_buffers, fault}
+    truth:
+      T_base_camera: {translation: [m], rotation_vector: [rad]}   # eye-to-hand; or {matrix: 4x4}
+      T_tcp_board: {...}                                         # eye-to-hand
+      T_tcp_camera: {...}, T_base_board: {...}                   # eye-in-hand instead
+      square_size: 0.02562             # the TRUE square size, m
+      marker_size: ...                 # ChArUco only, optional: default scales with square_size
+      intrinsics: {...}                # the TRUE intrinsics, design.md 4.2 layout
+
+Faults for tests and demos: ``robot.sim.fault`` (``protective_stop``, ``program_stopped``,
+``emergency_stop``, ``unreachable``) and ``camera.sim.fault`` (``unplugged``, ``dropped``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from drivers.protocols import MotionLimits
+from drivers.sim.arm import ARM_FAULTS, SimArm, SimArmSettings
+from drivers.sim.camera import CAMERA_FAULTS, SimCamera, SimCameraSettings
+from solver.board import BoardSpec, board_from_dict
+from solver.camera_model import Intrinsics
+from solver.errors import InputError
+from solver.intrinsics import intrinsics_from_dict
+from solver.transforms import T_from_rotvec, T_from_ur_pose, check_rigid, invert_T
+
+SETUPS = ("eye-to-hand", "eye-in-hand")
+_TRUTH_TRANSFORMS = {"eye-to-hand": ("T_base_camera", "T_tcp_board"),
+                     "eye-in-hand": ("T_tcp_camera", "T_base_board")}
+_ARM_KEYS = ("initial_pose", "tcp_offset", "shoulder", "reach_min", "reach_max",
+             "noise_translation_m", "noise_rotation_rad", "time_scale", "speed_slider",
+             "link_timeout_s", "fault")
+_CAMERA_KEYS = ("width", "height", "fps", "buffers", "latency_s", "blur_sigma_px", "noise_std",
+                "exposure", "light_gradient", "background", "supersample", "stale_buffers",
+                "fault")
+_LIMIT_KEYS = ("workspace_min", "workspace_max", "max_speed", "max_acceleration",
+               "max_joint_speed", "max_joint_acceleration")
+
+
+@dataclass(frozen=True)
+class SimCellTruth:
+    """What the simulated cell really is (what a calibration should recover).
+
+    Attributes:
+        setup: ``"eye-to-hand"`` (uses ``T_base_camera``, ``T_tcp_board``) or ``"eye-in-hand"``
+            (uses ``T_tcp_camera``, ``T_base_board``); the other pair is None.
+        square_size: true square side, m (differs from the nominal board's, like a printer's
+            scaling).
+        intrinsics: true camera intrinsics.
+        T_base_camera, T_tcp_board, T_tcp_camera, T_base_board: (4, 4) transforms, m.
+        marker_size: true ChArUco marker side, m (None: scaled with the square size).
+    """
+
+    setup: str
+    square_size: float
+    intrinsics: Intrinsics
+    T_base_camera: np.ndarray | None = None
+    T_tcp_board: np.ndarray | None = None
+    T_tcp_camera: np.ndarray | None = None
+    T_base_board: np.ndarray | None = None
+    marker_size: float | None = None
+
+    def __post_init__(self):
+        if self.setup not in SETUPS:
+            raise InputError(f"sim truth: setup must be one of {', '.join(SETUPS)}, "
+                             f"got {self.setup!r}")
+        for name in _TRUTH_TRANSFORMS[self.setup]:
+            if getattr(self, name) is None:
+                raise InputError(f"sim truth: {self.setup} needs {name}")
+
+    def T_camera_board(self, T_base_tcp: np.ndarray) -> np.ndarray:
+        """(4, 4) true board pose in the camera frame for a TRUE ``T_base_tcp`` (4, 4)."""
+        if self.setup == "eye-to-hand":
+            return invert_T(self.T_base_camera) @ T_base_tcp @ self.T_tcp_board
+        return invert_T(self.T_tcp_camera) @ invert_T(T_base_tcp) @ self.T_base_board
+
+    def true_board(self, nominal: BoardSpec) -> BoardSpec:
+        """The board as printed: ``nominal``'s layout with the true square (and marker) size."""
+        marker = None
+        if nominal.type == "charuco":
+            marker = self.marker_size or nominal.marker_size * self.square_size / \
+                nominal.square_size
+        return dataclasses.replace(nominal, square_size=self.square_size, marker_size=marker)
+
+
+@dataclass(frozen=True)
+class SimCellSettings:
+    """Everything needed to build a simulated cell.
+
+    Attributes:
+        board: the nominal board (as the user measured it; the camera renders ``truth``'s).
+        truth: the cell's ground truth.
+        arm: simulated arm behaviour (includes the motion limits).
+        camera: simulated camera behaviour.
+    """
+
+    board: BoardSpec
+    truth: SimCellTruth
+    arm: SimArmSettings
+    camera: SimCameraSettings
+
+    @classmethod
+    def from_dict(cls, mapping, where: str) -> SimCellSettings:
+        """Read a cell-config-shaped mapping (module docstring); InputError names ``where``
+        and the key (``robot.sim.time_scale``)."""
+        data = _mapping(mapping, "", where)
+        setup = data.get("setup", "eye-to-hand")
+        if setup not in SETUPS:
+            raise InputError(f"{where}: 'setup' must be one of {', '.join(SETUPS)}, got {setup!r}")
+        board = board_from_dict(data.get("board"), where=f"{where}: board")
+        truth = _truth(data.get("truth"), setup, board, where)
+        robot = _mapping(data.get("robot"), "robot", where)
+        arm = _arm(robot, where)
+        camera = _camera(_mapping(data.get("camera"), "camera", where), truth.intrinsics, where)
+        return cls(board=board, truth=truth, arm=arm, camera=camera)
+
+
+def build_sim_cell(settings: SimCellSettings, rng_seed: int | None = 0
+                   ) -> tuple[SimArm, SimCamera]:
+    """One simulated arm and one camera sharing a cell: the camera renders the true board at
+    the arm's true pose at each frame's time. ``rng_seed`` seeds pose and image noise (None:
+    not reproducible). Neither device is connected/opened yet."""
+    arm_rng, camera_rng = np.random.default_rng(rng_seed).spawn(2)
+    arm = SimArm(settings.arm, rng=arm_rng)
+    truth = settings.truth
+
+    def T_camera_board_at(t: float) -> np.ndarray:
+        return truth.T_camera_board(arm.true_pose_at(t))
+
+    camera = SimCamera(settings.camera, truth.true_board(settings.board), truth.intrinsics,
+                       T_camera_board_at, rng=camera_rng)
+    return arm, camera
+
+
+# ---- parsing -------------------------------------------------------------------------------
+def _mapping(value, key: str, where: str, allowed: tuple[str, ...] | None = None) -> dict:
+    if not isinstance(value, dict):
+        what = f"'{key}'" if key else "the cell config"
+        raise InputError(f"{where}: {what} must be a mapping, got {type(value).__name__}")
+    if allowed is not None:
+        for name in value:
+            if name not in allowed:
+                raise InputError(f"{where}: unknown key '{key}.{name}' (expected one of: "
+                                 f"{', '.join(allowed)})")
+    return value
+
+
+def _number(value, key: str, where: str, *, lo: float | None = None, lo_open: bool = False,
+            hi: float | None = None) -> float:
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    if ok and lo is not None:
+        ok = value > lo if lo_open else value >= lo
+    if ok and hi is not None:
+        ok = value <= hi
+    if not ok:
+        rng = "" if lo is None else f" {'>' if lo_open else '>='} {lo:g}"
+        rng += "" if hi is None else f" and <= {hi:g}"
+        raise InputError(f"{where}: '{key}' must be a number{rng}, got {value!r}")
+    return float(value)
+
+
+def _choice(value, choices: tuple[str, ...], key: str, where: str) -> str:
+    value = "none" if value is None else value
+    if value not in choices:
+        raise InputError(f"{where}: '{key}' must be one of {', '.join(choices)}, got {value!r}")
+    return value
+
+
+def _vector(value, n: int, key: str, where: str) -> np.ndarray:
+    if (not isinstance(value, (list, tuple)) or len(value) != n
+            or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                       and math.isfinite(v) for v in value)):
+        raise InputError(f"{where}: '{key}' must be a list of {n} numbers, got {value!r}")
+    return np.asarray(value, dtype=float)
+
+
+def _transform(value, key: str, where: str) -> np.ndarray:
+    """``{translation: [3] m, rotation_vector: [3] rad}``, ``{matrix: 4x4}`` or a 4x4 list."""
+    if isinstance(value, dict) and "matrix" in value:
+        value = value["matrix"]
+    if isinstance(value, dict):
+        _mapping(value, key, where, ("translation", "rotation_vector"))
+        if "translation" not in value or "rotation_vector" not in value:
+            raise InputError(f"{where}: '{key}' needs 'translation' (m) and 'rotation_vector' "
+                             "(rad), or 'matrix' (4x4)")
+        return T_from_rotvec(_vector(value["rotation_vector"], 3, f"{key}.rotation_vector", where),
+                             _vector(value["translation"], 3, f"{key}.translation", where))
+    try:
+        T = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(f"{where}: '{key}' must be a 4x4 matrix or {{translation, "
+                         f"rotation_vector}}, got {value!r}") from None
+    return check_rigid(T, f"{where}: '{key}'")
+
+
+def _intrinsics(value, where: str) -> Intrinsics:
+    return intrinsics_from_dict(value, where=f"{where}: truth.intrinsics")
+
+
+def _truth(value, setup: str, board: BoardSpec, where: str) -> SimCellTruth:
+    first, second = _TRUTH_TRANSFORMS[setup]
+    d = _mapping(value, "truth", where, ("T_base_camera", "T_tcp_board", "T_tcp_camera",
+                                         "T_base_board", "square_size", "marker_size",
+                                         "intrinsics"))
+    for key in (first, second, "square_size", "intrinsics"):
+        if key not in d:
+            raise InputError(f"{where}: missing key 'truth.{key}' (a {setup} sim cell needs "
+                             f"{first}, {second}, square_size and intrinsics)")
+    for other in {k for s in _TRUTH_TRANSFORMS.values() for k in s} - {first, second}:
+        if other in d:
+            raise InputError(f"{where}: 'truth.{other}' does not belong to a {setup} cell "
+                             f"(it needs {first} and {second})")
+    square = _number(d["square_size"], "truth.square_size", where, lo=0.0, lo_open=True, hi=1.0)
+    marker = None
+    if d.get("marker_size") is not None:
+        marker = _number(d["marker_size"], "truth.marker_size", where, lo=0.0, lo_open=True,
+                         hi=square)
+    intr = _intrinsics(d["intrinsics"], where)
+    transforms = {first: _transform(d[first], f"truth.{first}", where),
+                  second: _transform(d[second], f"truth.{second}", where)}
+    return SimCellTruth(setup=setup, square_size=square, intrinsics=intr, marker_size=marker,
+                        **transforms)
+
+
+def _limits(value, where: str) -> MotionLimits:
+    d = _mapping(value, "robot.limits", where, _LIMIT_KEYS)
+    kwargs = {}
+    for key in _LIMIT_KEYS:
+        if key.startswith("workspace"):
+            if key not in d:
+                raise InputError(f"{where}: missing key 'robot.limits.{key}' (3 numbers, m)")
+            kwargs[key] = _vector(d[key], 3, f"robot.limits.{key}", where)
+        elif key in d:
+            kwargs[key] = _number(d[key], f"robot.limits.{key}", where, lo=0.0, lo_open=True)
+    try:
+        return MotionLimits(**kwargs)
+    except InputError as exc:
+        raise InputError(f"{where}: robot.limits: {exc}") from None
+
+
+def _arm(robot: dict, where: str) -> SimArmSettings:
+    sim = _mapping(robot.get("sim", {}), "robot.sim", where, _ARM_KEYS)
+    if "start_pose" not in robot:
+        raise InputError(f"{where}: missing key 'robot.start_pose' (UR pose [x, y, z, rx, ry, rz])")
+    start = T_from_ur_pose(_vector(robot["start_pose"], 6, "robot.start_pose", where))
+    kwargs: dict = {"limits": _limits(robot.get("limits"), where)}
+    initial = sim.get("initial_pose")
+    kwargs["start_pose"] = start if initial is None else T_from_ur_pose(
+        _vector(initial, 6, "robot.sim.initial_pose", where))
+    for key, n in (("tcp_offset", 6), ("shoulder", 3)):
+        if key in sim:
+            kwargs[key] = _vector(sim[key], n, f"robot.sim.{key}", where)
+    for key, lo, lo_open, hi in (("reach_min", 0.0, False, None), ("reach_max", 0.0, True, None),
+                                 ("noise_translation_m", 0.0, False, None),
+                                 ("noise_rotation_rad", 0.0, False, None),
+                                 ("time_scale", 0.0, True, None), ("speed_slider", 0.0, False, 1.0),
+                                 ("link_timeout_s", 0.0, True, None)):
+        if key in sim:
+            kwargs[key] = _number(sim[key], f"robot.sim.{key}", where, lo=lo, lo_open=lo_open,
+                                  hi=hi)
+    kwargs["fault"] = _choice(sim.get("fault"), ARM_FAULTS, "robot.sim.fault", where)
+    try:
+        return SimArmSettings(**kwargs)
+    except InputError as exc:
+        raise InputError(f"{where}: robot.sim: {exc}") from None
+
+
+def _camera(camera: dict, intrinsics: Intrinsics, where: str) -> SimCameraSettings:
+    sim = _mapping(camera.get("sim", {}), "camera.sim", where, _CAMERA_KEYS)
+    for key, true in (("width", intrinsics.width), ("height", intrinsics.height)):
+        if key in sim and sim[key] != true:
+            raise InputError(f"{where}: 'camera.sim.{key}' is {sim[key]!r} but the true "
+                             f"intrinsics (truth.intrinsics) are for {key} {true}")
+    kwargs: dict = {}
+    for key in ("buffers", "supersample", "background"):
+        if key in sim:
+            v = sim[key]
+            if isinstance(v, bool) or not isinstance(v, int):
+                raise InputError(f"{where}: 'camera.sim.{key}' must be an integer, got {v!r}")
+            kwargs[key] = v
+    for key, lo, lo_open in (("fps", 0.0, True), ("blur_sigma_px", 0.0, False),
+                             ("noise_std", 0.0, False), ("exposure", 0.0, False),
+                             ("light_gradient", -2.0, False)):
+        if key in sim:
+            kwargs[key] = _number(sim[key], f"camera.sim.{key}", where, lo=lo, lo_open=lo_open)
+    if sim.get("latency_s") is not None:
+        kwargs["latency_s"] = _number(sim["latency_s"], "camera.sim.latency_s", where, lo=0.0)
+    if "stale_buffers" in sim:
+        if not isinstance(sim["stale_buffers"], bool):
+            raise InputError(f"{where}: 'camera.sim.stale_buffers' must be true or false, "
+                             f"got {sim['stale_buffers']!r}")
+        kwargs["stale_buffers"] = sim["stale_buffers"]
+    kwargs["fault"] = _choice(sim.get("fault"), CAMERA_FAULTS, "camera.sim.fault", where)
+    try:
+        return SimCameraSettings(**kwargs)
+    except InputError as exc:
+        raise InputError(f"{where}: camera.sim: {exc}") from None
