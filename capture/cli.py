@@ -46,7 +46,9 @@ def warn(message: str) -> None:
 
 def register() -> None:
     """Attach every command group to ``app`` (imports kept lazy for a fast ``--help``)."""
-    from capture import cli_check, cli_offline  # noqa: F401  (each module registers commands)
+    from capture import (  # noqa: F401  (each module registers its commands)
+        cli_capture, cli_check, cli_demo, cli_offline, cli_solve, cli_validate,
+    )
 
 
 def main() -> None:

@@ -1,0 +1,246 @@
+"""``armcal plan``, ``armcal capture`` and live validation captures: the guided session at the
+robot. Nothing moves before the user has seen the plan and said yes (or passed ``--yes``);
+Ctrl-C stops the arm and leaves a closed, resumable session.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import typer
+from rich.table import Table
+
+from capture.cli import app, console, handle_errors, warn
+from solver.errors import ArmcalError, InputError
+
+
+class PlanDeclined(ArmcalError):
+    """The user did not confirm a plan; nothing moved (for that plan)."""
+
+    exit_code = 1
+
+
+class TerminalUI:
+    """The engine's link to the person at the cell (a protective-stop recovery always asks)."""
+
+    def confirm(self, question: str) -> bool:
+        if not sys.stdin.isatty():
+            warn(f"{question} -- no terminal to answer on: not recovering")
+            return False
+        return typer.confirm(question, default=False)
+
+    def pose_status(self, done: int, total: int, message: str) -> None:
+        console.print(f"[{done:>3}/{total}] {message}", highlight=False)
+
+
+def plan_table(plan, title: str) -> Table:
+    """The plan as a table: pose, TCP position (mm), UR rotation vector (deg), step length."""
+    from solver.transforms import ur_pose_of
+
+    table = Table(title=title)
+    for column in ("pose", "x mm", "y mm", "z mm", "rx deg", "ry deg", "rz deg", "step mm"):
+        table.add_column(column, justify="right")
+    previous = plan.start_T_base_tcp
+    for pose in plan.poses:
+        p = ur_pose_of(pose.T_base_tcp)
+        step = 0.0 if previous is None else np.linalg.norm(pose.T_base_tcp[:3, 3] -
+                                                           previous[:3, 3]) * 1000
+        table.add_row(str(pose.index + 1), *(f"{v * 1000:.1f}" for v in p[:3]),
+                      *(f"{np.degrees(v):.2f}" for v in p[3:]), f"{step:.0f}")
+        previous = pose.T_base_tcp
+    return table
+
+
+def make_confirm_plan(arm, capture_settings, assume_yes: bool, show: bool = True):
+    """A ``confirm_plan(plan, phase)`` that shows the plan and asks (or accepts with --yes)."""
+
+    def confirm_plan(plan, phase: str) -> bool:
+        limits = arm.limits
+        if show:
+            console.print(plan_table(plan, f"{phase} plan: {len(plan.poses)} poses"))
+        console.print(f"{phase} plan: {len(plan.poses)} poses, {capture_settings.kind} moves at "
+                      f"{capture_settings.speed} (limits: {limits.max_speed} m/s, "
+                      f"{limits.max_joint_speed} rad/s), workspace "
+                      f"{np.round(limits.workspace_min, 3).tolist()} .. "
+                      f"{np.round(limits.workspace_max, 3).tolist()} m", highlight=False)
+        if assume_yes:
+            console.print("confirmed by --yes")
+            return True
+        if not sys.stdin.isatty():
+            raise PlanDeclined("no terminal to confirm the plan on: pass --yes to move without "
+                               "asking; nothing moved")
+        return typer.confirm(f"Move the arm through the {phase} plan?", default=False)
+
+    return confirm_plan
+
+
+def guided_settings(cfg):
+    """GuidedSettings from the cell config (``plan:`` and ``robot.limits`` / ``settle``)."""
+    from capture.adaptive import StopTarget
+    from capture.engine import CaptureSettings
+    from capture.guided import GuidedSettings
+    from capture.planner import PlanSettings
+
+    plan_raw = dict(cfg.plan or {})
+    where = f"{cfg.where}: plan"
+    target = StopTarget(**{k: plan_raw.pop(k) for k in list(plan_raw)
+                           if k in StopTarget.__dataclass_fields__})
+    explore = float(plan_raw.pop("explore_angle_deg", 10.0))
+    plan_settings = PlanSettings.from_dict({"n_poses": 40, **plan_raw}, where)
+    limits, settle = cfg.robot.limits, cfg.robot.settle
+    capture = CaptureSettings(kind="joint", speed=0.8 * limits.max_joint_speed,
+                              acceleration=0.8 * limits.max_joint_acceleration,
+                              dwell_s=settle.dwell_s, speed_tol=settle.speed_tol,
+                              settle_timeout_s=settle.timeout_s)
+    return GuidedSettings(explore, target, plan_settings, capture)
+
+
+def session_header(cfg):
+    from capture.session import SessionHeader
+
+    return SessionHeader(setup=cfg.setup, board=cfg.board, source=f"capture ({cfg.robot.driver})",
+                         camera=cfg.camera.raw, robot=cfg.robot.raw,
+                         extra={"cell_config": str(cfg.path) if cfg.path else None})
+
+
+def run_capture(cfg, out: Path, *, resume: bool, assume_yes: bool, arm=None, camera=None):
+    """Open devices, run the guided session into ``out``; always stops and closes devices."""
+    from capture.cli_drivers import open_arm, open_camera
+    from capture.guided import GuidedSession
+    from capture.session import SessionWriter
+
+    writer = SessionWriter.resume(out) if resume else SessionWriter.create(
+        out, session_header(cfg), cfg.intrinsics)
+    if resume:
+        console.print(f"resuming {out}: {len(writer.frames)} frames stored, "
+                      f"{len(writer.session.skips)} poses skipped so far")
+    arm = arm or open_arm(cfg)
+    camera = camera or open_camera(cfg)
+    settings = guided_settings(cfg)
+    try:
+        arm.connect()
+        report = camera.open()
+        for message in report.warnings:
+            warn(f"camera: {message}")
+        start = cfg.robot.start_pose
+        if start is None:
+            start = guide_to_start(arm, camera, cfg)
+        size = (int(report.values.get("width", 0)), int(report.values.get("height", 0)))
+        session = GuidedSession(arm, camera, writer, TerminalUI(), cfg.setup, cfg.board,
+                                cfg.intrinsics, size, settings)
+        try:
+            outcome = session.run(start, make_confirm_plan(arm, settings.capture, assume_yes))
+        except KeyboardInterrupt:
+            warn(f"interrupted: the arm was stopped and {out} closed with "
+                 f"{len(writer.frames)} frames; continue with: armcal capture "
+                 f"--config {cfg.path} --out {out} --resume")
+            raise
+    finally:
+        _close(arm, camera)
+    return writer, outcome, session
+
+
+def _close(arm, camera) -> None:
+    for device in (arm, camera):
+        try:
+            device.close()
+        except ArmcalError as exc:
+            warn(f"closing {type(device).__name__}: {exc}")
+
+
+def guide_to_start(arm, camera, cfg) -> np.ndarray:
+    """Freedrive with live feedback until the user presses Enter; returns the pose then."""
+    import select
+    import time
+
+    from solver.detection import detect_board
+
+    if not sys.stdin.isatty():
+        raise InputError(f"{cfg.where}: robot.start_pose is not set and there is no terminal "
+                         "to guide the arm by hand; set robot.start_pose")
+    arm.set_freedrive(True)
+    console.print("Freedrive is on: guide the board into view, then press Enter.")
+    try:
+        while True:
+            frame = camera.grab_after(time.monotonic(), timeout_s=2.0)
+            det = detect_board(frame.image, cfg.board)
+            if det.found:
+                centre = det.corners_px.mean(axis=0)
+                status = (f"board found: {len(det.ids)} corners, centre at "
+                          f"({centre[0]:.0f}, {centre[1]:.0f}) px")
+            else:
+                status = f"board not found: {det.reason}"
+            console.print(status, highlight=False)
+            if select.select([sys.stdin], [], [], 0.0)[0]:
+                sys.stdin.readline()
+                if det.found:
+                    break
+                console.print("the board is not in view yet; keep guiding")
+    finally:
+        arm.set_freedrive(False)
+    return arm.read_pose().T_base_tcp
+
+
+@app.command("capture")
+@handle_errors
+def capture_cmd(
+    config: Path = typer.Option(..., "--config", help="Cell config YAML."),
+    out: Path = typer.Option(..., "--out", help="Session folder (new, or with --resume)."),
+    resume: bool = typer.Option(False, "--resume", help="Continue an interrupted session."),
+    yes: bool = typer.Option(False, "--yes", help="Move without asking to confirm the plan."),
+    solve: bool = typer.Option(True, "--solve/--no-solve", help="Solve when capture ends."),
+) -> None:
+    """Guided capture on a cell: plan, confirm, move, grab, store; then solve."""
+    from capture.cell_config import load_cell_config
+
+    cfg = load_cell_config(config)
+    writer, outcome, session = run_capture(cfg, out, resume=resume, assume_yes=yes)
+    console.print(f"capture {outcome.ended}: {len(writer.frames)} frames stored, "
+                  f"{len(outcome.skipped)} poses skipped. {outcome.stop_message}")
+    if solve:
+        from capture.cli_solve import print_summary, solve_session
+        from capture.yaml_files import save_yaml
+
+        data, result, _ = solve_session(out)
+        save_yaml(Path(out) / "calibration.yaml", data)
+        print_summary(data, result)
+        console.print(f"wrote {Path(out) / 'calibration.yaml'}")
+
+
+def capture_validation_poses(cfg, calibration_path: Path, out: Path, n_poses: int, *,
+                             assume_yes: bool, seed: int = 101, arm=None, camera=None):
+    """Capture ``n_poses`` fresh poses, planned with the calibration, into a new session."""
+    from capture.calibration_file import load_calibration
+    from capture.cli_drivers import open_arm, open_camera
+    from capture.engine import CaptureEngine
+    from capture.planner import CellEstimate, PlanSettings, plan_poses
+    from capture.session import SessionWriter
+    from solver.detection import detect_board
+
+    cal = load_calibration(calibration_path)
+    settings = guided_settings(cfg)
+    start = cfg.robot.start_pose
+    if start is None:
+        raise InputError(f"{cfg.where}: robot.start_pose is needed to plan validation poses")
+    arm = arm or open_arm(cfg)
+    camera = camera or open_camera(cfg)
+    estimate = CellEstimate(cal.setup, cal.X, cal.Y, cal.intrinsics, cal.square_size)
+    plan_settings = PlanSettings(n_poses=n_poses, seed=seed,
+                                 max_tilt_deg=settings.plan.max_tilt_deg,
+                                 depth_range=settings.plan.depth_range)
+    plan = plan_poses(estimate, cfg.board, start, arm.limits, plan_settings,
+                      is_allowed=getattr(arm, "check_reachable", None))
+    writer = SessionWriter.create(out, session_header(cfg), cal.intrinsics)
+    try:
+        arm.connect()
+        camera.open()
+        if not make_confirm_plan(arm, settings.capture, assume_yes)(plan, "validation"):
+            raise PlanDeclined("the validation plan was not confirmed; nothing moved")
+        engine = CaptureEngine(arm, camera, writer, lambda img: detect_board(img, cfg.board),
+                               TerminalUI(), settings.capture)
+        engine.run(plan)
+    finally:
+        _close(arm, camera)
+    return writer
