@@ -18,7 +18,7 @@ from solver.errors import ArmcalError
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   help="Camera-to-robot calibration for Universal Robots cells.")
-console = Console()
+console = Console(soft_wrap=True)
 err_console = Console(stderr=True)
 
 

@@ -1,0 +1,119 @@
+"""``armcal solve`` on rendered sessions with a known truth: accuracy, the 4.4 contract,
+reproducibility, and degenerate data answered with exit 2."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import yaml
+from typer.testing import CliRunner
+
+from capture.cli import app, register
+from solver.transforms import rotation_angle_between
+
+from .conftest import render_session, true_poses
+
+register()
+runner = CliRunner()
+
+
+@pytest.fixture(scope="module")
+def solved(rendered_session, tmp_path_factory):
+    out = tmp_path_factory.mktemp("solved") / "calibration.yaml"
+    result = runner.invoke(app, ["solve", str(rendered_session), "-o", str(out),
+                                 "--bootstrap", "30", "--seed", "4"])
+    assert result.exit_code == 0, result.output
+    return out, result.output
+
+
+def test_solution_matches_the_truth(solved, sim_scene):
+    data = yaml.safe_load(solved[0].read_text())
+    truth = sim_scene.truth
+    T = np.asarray(data["T_base_camera"]["matrix"])
+    # Corner noise ~0.02 px and robot noise 0.02 mm over 14 frames give a camera position
+    # bound of a few tenths of a mm (the bootstrap std printed is ~0.1-0.3 mm); 1 mm is > 3 sigma.
+    assert np.linalg.norm(T[:3, 3] - truth.T_base_camera[:3, 3]) * 1000 < 1.0
+    assert np.degrees(rotation_angle_between(T, truth.T_base_camera)) < 0.1
+    # the nominal square is 2.5 % off; the solve must find the true one to 0.1 %
+    assert data["square_size"] == pytest.approx(truth.square_size, rel=1e-3)
+    assert "refined jointly" in data["intrinsics_source"]
+
+
+def test_file_keeps_the_contract(solved):
+    data = yaml.safe_load(solved[0].read_text())
+    assert data["setup"] == "eye-to-hand"
+    for name in ("T_base_camera", "T_tcp_board"):
+        M = np.asarray(data[name]["matrix"])
+        assert M.shape == (4, 4) and np.allclose(M[3], [0, 0, 0, 1])
+        assert data[name]["ur_pose"].startswith("p[")
+        assert len(data[name]["quaternion_xyzw"]) == 4
+    unc = data["uncertainty"]["T_base_camera"]
+    assert len(unc["translation_std_mm"]) == 3 and len(unc["rotation_std_deg"]) == 3
+    assert all(v > 0 for v in unc["translation_std_mm"])
+    assert data["uncertainty"]["method"] == "bootstrap"
+    assert data["uncertainty_jacobian"]["method"] == "jacobian"
+    assert data["residuals"]["rms_px"] < 0.5
+    assert {"image_width", "camera_matrix", "distortion_coefficients"} <= set(data["intrinsics"])
+    assert len(data["frames"]["used"]) == 14
+    cv = data["cross_validation"]
+    assert cv["held_out_rms_px"] >= cv["in_sample_rms_px"]
+    assert data["inputs"]["session_content_hash"]
+    assert "static_transform_publisher" not in data  # it lives under each transform
+    assert data["T_base_camera"]["ros_static_transform_publisher"].endswith("base camera")
+
+
+def test_resolve_with_the_same_seed_is_identical(solved, rendered_session, tmp_path):
+    again = tmp_path / "again.yaml"
+    result = runner.invoke(app, ["solve", str(rendered_session), "-o", str(again),
+                                 "--bootstrap", "30", "--seed", "4"])
+    assert result.exit_code == 0, result.output
+    assert again.read_bytes() == solved[0].read_bytes()
+
+
+def test_summary_names_the_square_size_and_error_bars(solved):
+    output = solved[1]
+    assert "square size: 25.6" in output and "nominal 25.0000 mm" in output
+    assert "+- 1 std" in output and "(bootstrap)" in output
+
+
+def _poses_about_one_axis(sim_scene, n: int) -> list[np.ndarray]:
+    from solver.transforms import T_from_rotvec
+
+    start = sim_scene.cfg.robot.start_pose
+    return [start @ T_from_rotvec([0, 0, np.radians(6 * k)], [0, 0, 0]) for k in range(n)]
+
+
+def test_rotation_about_one_axis_is_reported(sim_scene, tmp_path):
+    session = render_session(sim_scene, tmp_path / "s", _poses_about_one_axis(sim_scene, 5),
+                             intrinsics=sim_scene.truth.intrinsics)
+    result = runner.invoke(app, ["solve", str(session), "--bootstrap", "0", "--folds", "0"])
+    assert result.exit_code == 2, result.output
+    assert "Traceback" not in result.output
+    assert "axis" in result.output.lower()
+
+
+def test_too_few_frames_is_reported(sim_scene, tmp_path):
+    session = render_session(sim_scene, tmp_path / "s", true_poses(sim_scene, 2, seed=1),
+                             intrinsics=sim_scene.truth.intrinsics)
+    result = runner.invoke(app, ["solve", str(session), "--bootstrap", "0", "--folds", "0"])
+    assert result.exit_code == 2, result.output
+    assert "frames" in result.output and "Traceback" not in result.output
+
+
+def test_board_never_seen_is_reported(tmp_path):
+    from capture.session import SessionHeader, SessionWriter
+    from solver.board import BoardSpec
+
+    writer = SessionWriter.create(tmp_path / "s", SessionHeader(
+        setup="eye-to-hand", board=BoardSpec("checkerboard", (9, 6), 0.025)))
+    for k in range(3):
+        writer.add_frame(np.full((120, 160), 90 + k, np.uint8), np.eye(4))
+    result = runner.invoke(app, ["solve", str(tmp_path / "s")])
+    assert result.exit_code == 2, result.output
+    assert "board was not found in any of the 3 frames" in result.output
+
+
+def test_missing_session_is_one_line(tmp_path):
+    result = runner.invoke(app, ["solve", str(tmp_path / "nope")])
+    assert result.exit_code == 2
+    assert result.output.strip().count("\n") == 0 and "session folder not found" in result.output

@@ -1,0 +1,85 @@
+"""``armcal validate``: a good calibration passes on fresh frames, one shifted by 2 mm fails,
+drift matches a known perturbation, bad input exits 2."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import yaml
+from typer.testing import CliRunner
+
+from capture.cli import app, register
+from solver.transforms import T_from_rotvec
+
+register()
+runner = CliRunner()
+
+
+@pytest.fixture(scope="module")
+def calibration(rendered_session, tmp_path_factory):
+    out = tmp_path_factory.mktemp("cal") / "calibration.yaml"
+    result = runner.invoke(app, ["solve", str(rendered_session), "-o", str(out),
+                                 "--bootstrap", "0", "--folds", "0"])
+    assert result.exit_code == 0, result.output
+    return out
+
+
+def _perturbed(calibration, tmp_path, T_delta, name="shifted.yaml"):
+    data = yaml.safe_load(calibration.read_text())
+    T = np.asarray(data["T_base_camera"]["matrix"])
+    data["T_base_camera"]["matrix"] = (T_delta @ T).tolist()
+    path = tmp_path / name
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def test_good_calibration_passes(calibration, held_out_session):
+    result = runner.invoke(app, ["validate", str(calibration), str(held_out_session)])
+    assert result.exit_code == 0, result.output
+    first = result.output.strip().splitlines()[0]
+    assert first.startswith("PASS")
+
+
+def test_calibration_shifted_by_2mm_fails(calibration, held_out_session, tmp_path):
+    # the camera moved 2 mm sideways in the base frame: every prediction is ~2 mm off at the
+    # board, over the default RMS threshold of 1 mm
+    shifted = _perturbed(calibration, tmp_path, T_from_rotvec([0, 0, 0], [0.002, 0, 0]))
+    result = runner.invoke(app, ["validate", str(shifted), str(held_out_session)])
+    assert result.exit_code == 1, result.output
+    assert result.output.strip().splitlines()[0].startswith("FAIL")
+    assert "rms_mm" in result.output
+
+
+def test_the_same_session_has_no_held_out_frames(calibration, rendered_session):
+    result = runner.invoke(app, ["validate", str(calibration), str(rendered_session)])
+    assert result.exit_code == 2, result.output
+    assert "no frame the solve did not use" in result.output
+
+
+def test_drift_matches_a_known_perturbation(calibration, held_out_session, tmp_path):
+    shifted = _perturbed(calibration, tmp_path, T_from_rotvec([0, 0, 0], [0.0, 0.003, 0.004]))
+    result = runner.invoke(app, ["validate", str(calibration), str(held_out_session),
+                                 "--against", str(shifted)])
+    assert result.exit_code == 0, result.output
+    # a pure 5 mm translation moves every workspace point by exactly 5 mm, no rotation
+    assert "RMS 5.000 mm" in result.output and "rotation 0.0000 deg" in result.output
+
+
+def test_thresholds_from_flags(calibration, held_out_session):
+    result = runner.invoke(app, ["validate", str(calibration), str(held_out_session),
+                                 "--rms-px", "0.0001"])
+    assert result.exit_code == 1
+    assert "rms_px" in result.output
+
+
+@pytest.mark.parametrize("content, message", [
+    ("setup: eye-to-hand\n", "missing 'T_base_camera"),
+    ("setup: sideways\n", "'setup' must be eye-to-hand or eye-in-hand"),
+    ("[unclosed\n", "not valid YAML"),
+])
+def test_bad_calibration_file_exits_2(content, message, held_out_session, tmp_path):
+    path = tmp_path / "bad.yaml"
+    path.write_text(content)
+    result = runner.invoke(app, ["validate", str(path), str(held_out_session)])
+    assert result.exit_code == 2, result.output
+    assert message in result.output and "Traceback" not in result.output
