@@ -244,3 +244,43 @@ def capture_validation_poses(cfg, calibration_path: Path, out: Path, n_poses: in
     finally:
         _close(arm, camera)
     return writer
+
+
+@app.command("plan")
+@handle_errors
+def plan_cmd(
+    config: Path = typer.Option(..., "--config", help="Cell config YAML."),
+    out: Path = typer.Option(None, "--out", help="Save the plan as YAML."),
+    calibration: Path = typer.Option(None, "--calibration",
+                                     help="Plan the full pose set with this (rough) calibration; "
+                                     "without it, the exploration poses around the start pose."),
+    n_poses: int = typer.Option(None, "--poses", min=3, help="Number of poses (full plan)."),
+) -> None:
+    """Print (and save) a plan. A dry run: nothing connects and nothing moves."""
+    from capture.calibration_file import load_calibration
+    from capture.cell_config import load_cell_config
+    from capture.guided import exploration_poses
+    from capture.planner import CellEstimate, Plan, plan_poses
+    from capture.yaml_files import save_yaml
+
+    cfg = load_cell_config(config)
+    settings = guided_settings(cfg)
+    start = cfg.robot.start_pose
+    if start is None:
+        raise InputError(f"{cfg.where}: robot.start_pose is needed to plan without the arm")
+    if calibration is None:
+        plan = Plan(tuple(exploration_poses(start, settings.explore_angle_deg)), settings.plan,
+                    start)
+        title = "exploration plan (the full plan follows from the first frames)"
+    else:
+        cal = load_calibration(calibration)
+        estimate = CellEstimate(cal.setup, cal.X, cal.Y, cal.intrinsics, cal.square_size)
+        plan_settings = settings.plan if n_poses is None else type(settings.plan)(
+            **{**settings.plan.__dict__, "n_poses": n_poses})
+        plan = plan_poses(estimate, cfg.board, start, cfg.robot.limits, plan_settings)
+        title = f"plan from {calibration}"
+    console.print(plan_table(plan, f"{title}: {len(plan.poses)} poses"))
+    if out is not None:
+        save_yaml(out, plan.to_dict())
+        console.print(f"wrote {out}")
+    console.print("dry run: nothing moved")

@@ -1,0 +1,49 @@
+"""End to end: ``armcal demo`` and ``armcal capture`` on the built-in simulated cell."""
+
+from __future__ import annotations
+
+import re
+
+import pytest
+import yaml
+from typer.testing import CliRunner
+
+from capture.cli import app, register
+
+register()
+runner = CliRunner()
+
+
+@pytest.mark.slow
+def test_demo_calibrates_the_simulated_cell_within_half_a_millimetre(tmp_path):
+    result = runner.invoke(app, ["demo", "--out", str(tmp_path / "demo"), "--bootstrap", "20"])
+    assert result.exit_code == 0, result.output
+    match = re.search(r"camera position error ([\d.]+) mm, rotation error ([\d.]+) deg",
+                      result.output)
+    assert match, result.output
+    assert float(match.group(1)) < 0.5
+    assert float(match.group(2)) < 0.1
+    assert "PASS calibration on 6 fresh poses" in result.output
+    data = yaml.safe_load((tmp_path / "demo" / "session" / "calibration.yaml").read_text())
+    assert data["square_size"] == pytest.approx(0.02562, rel=2e-3)  # the sim's true square
+    assert re.search(r"frames used \d+ of \d+ captured", result.output)
+
+
+def test_capture_without_confirmation_moves_nothing(tmp_path):
+    from capture.cell_config import builtin_config_path
+
+    result = runner.invoke(app, ["capture", "--config", str(builtin_config_path()),
+                                 "--out", str(tmp_path / "s")])
+    assert result.exit_code == 1, result.output
+    assert "pass --yes to move without asking; nothing moved" in result.output
+
+
+def test_capture_refuses_an_existing_session_without_resume(tmp_path):
+    from capture.cell_config import builtin_config_path
+
+    (tmp_path / "s").mkdir()
+    (tmp_path / "s" / "keep.txt").write_text("x")
+    result = runner.invoke(app, ["capture", "--config", str(builtin_config_path()),
+                                 "--out", str(tmp_path / "s"), "--yes"])
+    assert result.exit_code == 2
+    assert "--resume" in result.output
