@@ -47,7 +47,12 @@ def warn(message: str) -> None:
 def register() -> None:
     """Attach every command group to ``app`` (imports kept lazy for a fast ``--help``)."""
     from capture import (  # noqa: F401  (each module registers its commands)
-        cli_capture, cli_check, cli_demo, cli_offline, cli_solve, cli_validate,
+        cli_capture,
+        cli_check,
+        cli_demo,
+        cli_offline,
+        cli_solve,
+        cli_validate,
     )
 
 

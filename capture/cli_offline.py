@@ -70,7 +70,7 @@ def import_cmd(
 def detect_cmd(
     session_dir: Path = typer.Argument(..., help="Session folder."),
     overlays: Path = typer.Option(None, "--overlays", help="Write overlay images to this folder."),
-    workers: int = typer.Option(None, "--workers", min=1, help="Worker processes (default: cores)."),
+    workers: int = typer.Option(None, "--workers", min=1, help="Processes (default: cores)."),
     no_cache: bool = typer.Option(False, "--no-cache", help="Detect again even when cached."),
 ) -> None:
     """Detect the board in every frame and print a per-frame table."""
@@ -101,8 +101,8 @@ def detect_cmd(
 @handle_errors
 def intrinsics_cmd(
     session_dir: Path = typer.Argument(..., help="Session folder."),
-    out: Path = typer.Option(None, "-o", "--out", help="Output YAML (default SESSION/intrinsics.yaml)."),
-    force: bool = typer.Option(False, "--force", help="Replace intrinsics the session already has."),
+    out: Path = typer.Option(None, "-o", "--out", help="Output (default SESSION/intrinsics.yaml)."),
+    force: bool = typer.Option(False, "--force", help="Replace the session's intrinsics."),
 ) -> None:
     """Estimate camera intrinsics from the session's own detections and write them (4.2)."""
     from capture.yaml_files import save_intrinsics

@@ -102,7 +102,8 @@ def print_summary(data: dict, result) -> None:
     cv = data.get("cross_validation")
     if cv:
         console.print(f"cross-validation ({cv['folds']} folds): held-out RMS "
-                      f"{cv['held_out_rms_px']:.3f} px vs in-sample {cv['in_sample_rms_px']:.3f} px")
+                      f"{cv['held_out_rms_px']:.3f} px vs in-sample "
+                      f"{cv['in_sample_rms_px']:.3f} px")
     for entry in data["frames"]["rejected"]:
         warn(f"frame {entry['frame']} rejected: {entry['reason']}")
     for entry in data["frames"]["not_detected"]:
@@ -117,7 +118,7 @@ def print_summary(data: dict, result) -> None:
 @handle_errors
 def solve_cmd(
     session_dir: Path = typer.Argument(..., help="Session folder."),
-    out: Path = typer.Option(None, "-o", "--out", help="Output (default SESSION/calibration.yaml)."),
+    out: Path = typer.Option(None, "-o", "--out", help="Default SESSION/calibration.yaml."),
     cost: str = typer.Option("robust", "--cost", help="robust (default), trimmed or plain."),
     fix_square_size: bool = typer.Option(False, "--fix-square-size",
                                          help="Keep the board file's square size."),

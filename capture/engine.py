@@ -22,7 +22,10 @@ from capture.session_records import FrameRecord
 from drivers.protocols import Arm, Camera
 from solver.detection import Detection
 from solver.errors import (
-    DeviceError, LinkLostError, ProtectiveStopError, SafetyError,
+    DeviceError,
+    LinkLostError,
+    ProtectiveStopError,
+    SafetyError,
 )
 from solver.transforms import rotation_angle_between, ur_pose_of
 
@@ -193,7 +196,8 @@ class CaptureEngine:
             frame.image, settled.T_base_tcp, joints=settled.joints,
             tcp_offset=settled.tcp_offset, robot_time=settled.timestamp,
             camera_time=frame.timestamp, plan_index=pose.index,
-            source=f"capture: plan pose {pose.index}, UR p{np.round(ur_pose_of(settled.T_base_tcp), 5).tolist()}")
+            source=f"capture: plan pose {pose.index}, UR p"
+                   f"{np.round(ur_pose_of(settled.T_base_tcp), 5).tolist()}")
         self.detections[record.id] = detection
         found = (f"board found, {len(detection.ids)} corners" if detection.found
                  else f"board not found ({detection.reason})")

@@ -28,9 +28,20 @@ import numpy as np
 
 from capture.atomic import append_line, fsync_dir, write_atomic
 from capture.session_records import (
-    FrameRecord, SkipRecord, decode_record, encode_record, frame_from_dict, frame_id_for,
+    FrameRecord,
+    SkipRecord,
+    decode_record,
+    encode_record,
+    frame_from_dict,
+    frame_id_for,
 )
-from capture.yaml_files import load_intrinsics, load_yaml, require_mapping, save_intrinsics, save_yaml
+from capture.yaml_files import (
+    load_intrinsics,
+    load_yaml,
+    require_mapping,
+    save_intrinsics,
+    save_yaml,
+)
 from solver.board import BoardSpec, board_from_dict
 from solver.camera_model import Intrinsics
 from solver.errors import InputError
@@ -115,7 +126,8 @@ def header_from_dict(data, where: str) -> SessionHeader:
         setup=data["setup"], board=board_from_dict(data.get("board"), f"{where}: board"),
         source=str(data.get("source", "capture")), session_id=str(data.get("session_id", "")),
         created=str(data.get("created", "")), camera=data.get("camera"), robot=data.get("robot"),
-        software=data.get("software") or {}, extra={k: v for k, v in data.items() if k not in known})
+        software=data.get("software") or {},
+        extra={k: v for k, v in data.items() if k not in known})
 
 
 @dataclass

@@ -1,4 +1,4 @@
-"""``armcal import``: the three pose formats, pairing, and every bad-input case (exit 2, one line)."""
+"""``armcal import``: the three pose formats, pairing, every bad-input case (exit 2, one line)."""
 
 from __future__ import annotations
 

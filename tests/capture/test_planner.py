@@ -6,7 +6,13 @@ import numpy as np
 import pytest
 
 from capture.planner import (
-    CellEstimate, Plan, PlanSettings, board_in_view, motion_cost, order_poses, plan_poses,
+    CellEstimate,
+    Plan,
+    PlanSettings,
+    board_in_view,
+    motion_cost,
+    order_poses,
+    plan_poses,
 )
 from drivers.protocols import MotionLimits
 from solver.camera_model import project_board
