@@ -231,7 +231,7 @@ def capture_validation_poses(cfg, calibration_path: Path, out: Path, n_poses: in
                                  max_tilt_deg=settings.plan.max_tilt_deg,
                                  depth_range=settings.plan.depth_range)
     plan = plan_poses(estimate, cfg.board, start, arm.limits, plan_settings,
-                      is_allowed=getattr(arm, "check_reachable", None))
+                      is_allowed=arm.check_reachable)
     writer = SessionWriter.create(out, session_header(cfg), cal.intrinsics)
     try:
         arm.connect()

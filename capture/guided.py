@@ -148,9 +148,8 @@ class GuidedSession:
                 "whole board is in view, nearer the image centre")
         m = estimate.model
         cell = CellEstimate(self.setup, m.X, m.Y, m.intrinsics, m.square_size)
-        checker = getattr(self.arm, "check_target", None)
         candidates = plan_poses(cell, self.board, explore.start_T_base_tcp, self.arm.limits,
-                                self.settings.plan, is_allowed=checker)
+                                self.settings.plan, is_allowed=self.arm.check_reachable)
         offset = len(explore.poses)
         poses = explore.poses + tuple(PlannedPose(offset + p.index, p.T_base_tcp, p.image_cell,
                                                   p.depth_m, p.tilt_deg)

@@ -190,6 +190,11 @@ class Arm(Protocol):
         Returns the pose read at the end of the dwell; its timestamp is the settle moment.
         """
 
+    def check_reachable(self, T_base_tcp: np.ndarray) -> str | None:
+        """None when the arm could move to ``T_base_tcp`` (4, 4) as far as can be told without
+        moving (workspace box, safety limits, an IK solution); else the reason, in words.
+        Used by the planner; ``move_to`` checks again before it moves."""
+
     def stop(self) -> None:
         """Decelerate and stop any motion now. Never raises for an idle arm."""
 

@@ -253,6 +253,16 @@ class SimArm:
                                   f"from the shoulder (reach {s.reach_min * 1000:.0f} .. "
                                   f"{s.reach_max * 1000:.0f} mm)")
 
+    def check_reachable(self, T_base_tcp: np.ndarray) -> str | None:
+        """None when ``T_base_tcp`` is inside the workspace box and the reach shell, else why."""
+        try:
+            check_target(T_base_tcp, self.limits)
+            T = np.asarray(T_base_tcp, dtype=float)
+            self._check_path(T, T)
+        except SafetyError as exc:
+            return str(exc)
+        return None
+
     def _refuse_unless_ready(self) -> None:
         """The real adapter's state checks (drivers.ur_safety), plus freedrive and busy."""
         check_state(self.state())

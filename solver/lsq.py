@@ -1,0 +1,271 @@
+"""Least-squares engines on a :class:`~solver.residuals.Layout`, all via scipy ``least_squares``.
+
+- :func:`fit` minimises ``sum(loss(corner residuals)) + |delta'|^2`` over the free global
+  parameters (13 [+ intrinsics]). With per-frame robot pose corrections, they are eliminated per
+  frame inside the residual function (variable projection, the Schur complement of bundle
+  adjustment): for the current global parameters every frame's six corrections are solved by a
+  few vectorised (all frames at once) Gauss-Newton / IRLS steps, and the Jacobian handed to
+  scipy is the projected one ``J_g - J_d H_d^-1 J_d^T W J_g``. The minimiser is the minimiser of
+  the full problem (the gradient is exact at the inner optimum); scipy then only factors a
+  (rows x 13) matrix per iteration, where the full 13 + 6F problem costs ~50 ms per SVD.
+- :func:`fit_trimmed` minimises the method's trimmed RMS (best ``1 - trim`` share of corners) by
+  concentration steps: select the best corners, least-squares fit them, repeat until the
+  selection is stable; every step lowers the trimmed cost, and at the end the selection is the
+  best share at the solution, so the result is a local minimum of the trimmed cost itself.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.optimize import least_squares
+
+from solver.blas_threads import single_threaded
+from solver.residuals import N_GLOBAL, Layout, corner_errors_px, evaluate
+
+
+@dataclass(frozen=True)
+class Fit:
+    """Outcome of one engine run.
+
+    Attributes:
+        theta: full parameter vector at the solution (layout of :mod:`solver.residuals`).
+        converged: scipy reported convergence (status > 0).
+        message: scipy's message.
+        nfev, iterations: function and Jacobian evaluations of the outer solve.
+        initial_cost, final_cost: ``0.5 * sum(rho(r^2))`` at the start and the end.
+        jacobian: (n_residuals, n_free) Jacobian of the reduced problem at the solution, rows
+            scaled by ``sqrt(IRLS weight)``; ``jacobian.T @ jacobian`` is the information
+            matrix of the free global parameters with the corrections marginalised.
+        weights: (2P,) IRLS weights of the corner residual coordinates at the solution.
+    """
+
+    theta: np.ndarray
+    converged: bool
+    message: str
+    nfev: int
+    iterations: int
+    initial_cost: float
+    final_cost: float
+    jacobian: np.ndarray
+    weights: np.ndarray
+
+
+def robust_weights(r: np.ndarray, loss: str | None, c: float) -> np.ndarray:
+    """IRLS weights ``rho'(r^2 / c^2)`` of residuals ``r`` (sigma units) for scipy's ``loss``."""
+    if loss is None or loss == "linear":
+        return np.ones_like(r)
+    z = (r / c) ** 2
+    if loss == "huber":
+        return np.where(z <= 1.0, 1.0, 1.0 / np.sqrt(np.maximum(z, 1.0)))
+    if loss == "soft_l1":
+        return 1.0 / np.sqrt(1.0 + z)
+    if loss == "cauchy":
+        return 1.0 / (1.0 + z)
+    raise ValueError(f"unsupported loss {loss!r}")
+
+
+def _scipy_loss(n_robust: int, loss: str | None, c: float):
+    """Callable loss for scipy: ``loss`` (scale ``c``) on the first ``n_robust`` rows, linear on
+    the rest (the Gaussian robot pose priors)."""
+    def rho(z):
+        out = np.empty((3, z.size))
+        out[0], out[1], out[2] = z, 1.0, 0.0
+        zc = z[:n_robust] / c**2
+        if loss == "huber":
+            lin = zc <= 1.0
+            sq = np.sqrt(np.maximum(zc, 1.0))
+            r0, r1, r2 = np.where(lin, zc, 2 * sq - 1), np.where(lin, 1.0, 1 / sq), np.where(
+                lin, 0.0, -0.5 / sq**3)
+        elif loss == "soft_l1":
+            t = 1.0 + zc
+            r0, r1, r2 = 2 * (np.sqrt(t) - 1), t**-0.5, -0.5 * t**-1.5
+        elif loss == "cauchy":
+            t = 1.0 + zc
+            r0, r1, r2 = np.log1p(zc), 1 / t, -1 / t**2
+        else:
+            raise ValueError(f"unsupported loss {loss!r}")
+        out[0, :n_robust], out[1, :n_robust], out[2, :n_robust] = c**2 * r0, r1, r2 / c**2
+        return out
+    return rho
+
+
+class _Reduced:
+    """Residuals and projected Jacobian of the problem with the corrections eliminated."""
+
+    def __init__(self, layout: Layout, theta0: np.ndarray, gidx: np.ndarray, loss, c: float):
+        self.L, self.theta, self.gidx, self.loss, self.c = layout, theta0.copy(), gidx, loss, c
+        self.didx = np.arange(N_GLOBAL + layout.n_intr, layout.n_params)
+        F = layout.n_frames
+        self.row_frame = np.repeat(layout.frame_index, 2)
+        self.starts = 2 * np.searchsorted(layout.frame_index, np.arange(F))
+        self.bd_indices = (6 * self.row_frame[:, None] + np.arange(6)).ravel()
+        self.key = None
+        self.lin = None          # (g, delta', S) of the last Jacobian, to predict delta'(g)
+
+    def _inner(self, g: np.ndarray) -> None:
+        key = g.tobytes()
+        if key == self.key:
+            return
+        theta = self.theta.copy()
+        theta[self.gidx] = g
+        if self.lin is not None:
+            g0, d0, S = self.lin
+            theta[self.didx] = d0 + (S @ (g - g0)[:, None]).ravel() if S is not None else d0
+        F, eye = self.L.n_frames, np.eye(6)
+        for _ in range(30):
+            r, _, Dd = evaluate(self.L, theta, jacobian="delta")
+            rc = r[:2 * self.L.n_points]
+            w = robust_weights(rc, self.loss, self.c)
+            WDd = w[:, None] * Dd
+            H = np.add.reduceat(WDd[:, :, None] * Dd[:, None, :], self.starts) + eye
+            b = np.add.reduceat(WDd * rc[:, None], self.starts) + theta[self.didx].reshape(F, 6)
+            step = np.linalg.solve(H, b[..., None])[..., 0]
+            theta[self.didx] -= step.ravel()
+            if np.max(np.abs(step)) < 1e-3:
+                # Gauss-Newton on a nearly linear inner problem: after a step this small the
+                # remaining error is ~1e-6 sigma; the residuals are refreshed at the new delta'.
+                r = evaluate(self.L, theta)
+                break
+        self.key, self.theta, self.r, self.blocks = key, theta, r, None
+
+    def _blocks(self):
+        """Jacobian blocks and inner normal matrices at the current inner solution."""
+        if self.blocks is None:
+            r, Dg, Dd = evaluate(self.L, self.theta, jacobian=True)
+            w = robust_weights(r[:2 * self.L.n_points], self.loss, self.c)
+            WDd = w[:, None] * Dd
+            H = np.add.reduceat(WDd[:, :, None] * Dd[:, None, :], self.starts) + np.eye(6)
+            # Dd as a block-diagonal (2P, 6F) sparse matrix: per-frame products in one call.
+            n = 2 * self.L.n_points
+            D_sp = sp.csr_matrix((Dd.ravel(), self.bd_indices, np.arange(n + 1) * 6),
+                                 shape=(n, 6 * self.L.n_frames))
+            self.blocks = (Dg, D_sp, w, H)
+        return self.blocks
+
+    def fun(self, g: np.ndarray) -> np.ndarray:
+        self._inner(g)
+        return self.r
+
+    def jac(self, g: np.ndarray, full: bool = False) -> np.ndarray:
+        """Projected Jacobian (n_residuals, n_free); all global columns when ``full``."""
+        self._inner(g)
+        cols = slice(None) if full else self.gidx
+        Dg, D_sp, w, H = self._blocks()
+        Dg = Dg[:, cols]
+        F, n = self.L.n_frames, Dg.shape[1]
+        B = (D_sp.T @ (w[:, None] * Dg)).reshape(F, 6, n)
+        S = -np.linalg.solve(H, B)                                   # d delta' / d g (F, 6, n)
+        Jc = Dg + D_sp @ S.reshape(-1, n)
+        if not full:
+            self.lin = (g.copy(), self.theta[self.didx].copy(), S.reshape(-1, S.shape[2]))
+        return np.vstack([Jc, S.reshape(-1, S.shape[2])])
+
+
+class _Direct:
+    """Residuals and Jacobian of a problem without corrections (optionally a row subset)."""
+
+    def __init__(self, layout: Layout, theta0: np.ndarray, gidx: np.ndarray, rows=None):
+        self.L, self.theta, self.gidx, self.rows = layout, theta0.copy(), gidx, rows
+
+    def _full(self, g):
+        theta = self.theta.copy()
+        theta[self.gidx] = g
+        return theta
+
+    def fun(self, g):
+        r = evaluate(self.L, self._full(g))
+        return r if self.rows is None else r[self.rows]
+
+    def jac(self, g, full: bool = False):
+        Dg = evaluate(self.L, self._full(g), jacobian=True)[1]
+        Dg = Dg if full else Dg[:, self.gidx]
+        return Dg if self.rows is None else Dg[self.rows]
+
+
+def free_indices(layout: Layout, fix_square_size: bool) -> np.ndarray:
+    """Indices of the free global parameters in ``theta`` (13 [+ intrinsics], s optional)."""
+    idx = np.arange(N_GLOBAL + layout.n_intr)
+    return idx[idx != 12] if fix_square_size else idx
+
+
+def fit(layout: Layout, theta0: np.ndarray, gidx: np.ndarray, loss: str | None = None,
+        loss_scale: float = 3.0, max_nfev: int = 100, rows=None, jacobian: bool = True,
+        tol: float = 1e-10) -> Fit:
+    """Minimise over ``theta[gidx]`` from ``theta0`` (corrections eliminated when the layout
+    has them). ``loss`` applies to corner rows only, ``loss_scale`` in sigma units; ``rows``
+    restricts a layout without corrections to a subset of residual rows. ``jacobian=False``
+    skips the final Jacobian (the fit's ``jacobian`` is then None). ``tol`` is scipy's
+    ``ftol`` and ``xtol`` (``gtol`` is 100 x ``tol``)."""
+    if layout.corrections:
+        model = _Reduced(layout, theta0, gidx, loss, loss_scale)
+    else:
+        model = _Direct(layout, theta0, gidx, rows)
+    n_robust = 2 * layout.n_points if rows is None else len(rows)
+    kw = {} if loss in (None, "linear") else {"loss": _scipy_loss(n_robust, loss, loss_scale)}
+    with single_threaded():
+        r0 = model.fun(theta0[gidx])
+        res = least_squares(model.fun, theta0[gidx], jac=model.jac, method="trf",
+                            tr_solver="exact", x_scale="jac", ftol=tol, xtol=tol, gtol=100 * tol,
+                            max_nfev=max_nfev, **kw)
+    g = res.x
+    r = model.fun(g)
+    J = model.jac(g) if jacobian else None
+    n_c = n_robust
+    w = robust_weights(r[:n_c], loss, loss_scale)
+    sw = np.concatenate([np.sqrt(w), np.ones(r.size - n_c)])
+    theta = model.theta.copy() if layout.corrections else model._full(g)
+    theta[gidx] = g
+    cost = _scipy_loss(n_c, loss, loss_scale) if kw else None
+    c0 = 0.5 * float(np.sum(cost(r0**2)[0]) if cost else np.sum(r0**2))
+    c1 = 0.5 * float(np.sum(cost(r**2)[0]) if cost else np.sum(r**2))
+    return Fit(theta, bool(res.status > 0), str(res.message), int(res.nfev), int(res.njev or 0),
+               c0, c1, None if J is None else J * sw[:, None], w)
+
+
+def trimmed_rms(errors_px: np.ndarray, trim: float) -> float:
+    """method.md's cost: root mean square of the best ``1 - trim`` share of corner distances."""
+    e = np.sort(np.asarray(errors_px, float))
+    keep = max(1, int(round((1.0 - trim) * e.size)))
+    return float(np.sqrt(np.mean(e[:keep] ** 2)))
+
+
+def fit_trimmed(layout: Layout, theta0: np.ndarray, gidx: np.ndarray, trim: float = 0.2,
+                max_steps: int = 30, max_nfev: int = 100) -> tuple[Fit, np.ndarray, int]:
+    """Minimise :func:`trimmed_rms` over ``theta[gidx]`` by concentration steps.
+
+    Returns the last fit, the (P,) mask of the corners kept at the solution, and the number of
+    concentration steps. The fit's costs are replaced by the trimmed RMS (px) at the start and
+    at the end."""
+    if layout.corrections:
+        raise ValueError("the trimmed cost takes robot poses as exact (no corrections)")
+    P = layout.n_points
+    keep_n = max(1, int(round((1.0 - trim) * P)))
+    theta = theta0.copy()
+    start = trimmed_rms(corner_errors_px(layout, theta), trim)
+    mask = None
+    total = None
+    n_steps = 0
+
+    def best_share(th):
+        new = np.zeros(P, bool)
+        new[np.argsort(corner_errors_px(layout, th), kind="stable")[:keep_n]] = True
+        return new
+
+    for _ in range(max_steps):
+        new = best_share(theta)
+        if mask is not None and np.array_equal(new, mask):
+            break
+        mask, n_steps = new, n_steps + 1
+        rows = np.flatnonzero(np.repeat(mask, 2))
+        f = fit(layout, theta, gidx, None, max_nfev=max_nfev, rows=rows)
+        theta = f.theta
+        total = f if total is None else Fit(f.theta, f.converged, f.message,
+                                            total.nfev + f.nfev, total.iterations + f.iterations,
+                                            0, 0, f.jacobian, f.weights)
+    end = trimmed_rms(corner_errors_px(layout, theta), trim)
+    out = Fit(theta, total.converged, total.message, total.nfev, total.iterations, start, end,
+              total.jacobian, total.weights)
+    return out, best_share(theta), n_steps

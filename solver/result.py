@@ -1,0 +1,126 @@
+"""The outcome of a calibration solve (carries what is needed to recompute or re-solve it)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from solver.camera_model import Intrinsics
+from solver.observability import ObservabilityReport
+from solver.problem import TRANSFORM_NAMES, SolveOptions
+
+
+@dataclass(frozen=True)
+class RejectedFrame:
+    """A frame left out of the solution, and why (one line)."""
+
+    frame_id: str
+    reason: str
+
+
+@dataclass(frozen=True)
+class RejectedPoint:
+    """A corner left out of the solution, and why (one line)."""
+
+    frame_id: str
+    corner_id: int
+    reason: str
+
+
+@dataclass(frozen=True)
+class CalibrationResult:
+    """Solution of a :class:`~solver.problem.CalibrationProblem`.
+
+    Transforms (4, 4), metres, ``p_a = T_a_b @ p_b``. Eye-to-hand fills ``T_base_camera`` and
+    ``T_tcp_board``; eye-in-hand fills ``T_tcp_camera`` and ``T_base_board``; the other two are
+    None. ``transforms`` gives the two under their names.
+
+    Attributes:
+        setup: ``"eye-to-hand"`` or ``"eye-in-hand"``.
+        converged: the final least-squares run reported convergence.
+        message: its message.
+        cost: the cost minimised (``options.cost``).
+        initial_cost, final_cost: of the final run, at its start (the closed-form start, or the
+            previous round's solution) and at the solution. ``robust``/``plain``:
+            ``0.5 * sum(rho(r^2))`` with residuals in corner sigmas; ``trimmed``: the trimmed
+            RMS in px.
+        iterations, nfev: Jacobian and function evaluations over all runs.
+        square_size: solved (or fixed) square size (m); ``square_size_fixed`` says which.
+        intrinsics: the intrinsics used (refined when ``intrinsics_refined``).
+        rms_px: RMS corner distance (px) over the used corners.
+        per_frame_rms_px: used frame id -> RMS corner distance (px).
+        used_frames: ids of the frames in the solution.
+        rejected_frames, rejected_points: what was left out, with reasons.
+        pose_corrections: used frame id -> (6,) estimated robot pose correction
+            ``(rho m, phi rad)`` in the reported tcp frame (``T_true = T_reported @ E``); zeros
+            when robot poses are taken as exact.
+        corner_sigma_px: corner noise (px per coordinate) used to weight the corners.
+        corner_sigma_posterior_px: the same estimated from the final residuals.
+        robot_sigma_translation_m, robot_sigma_rotation_rad: robot pose sigmas used (None when
+            robot poses are taken as exact).
+        parameters: (n,) solved parameters in ``parameter_names`` order (13 + intrinsics).
+        parameter_names: names, e.g. ``T_base_camera.tx``; rotations are rotation vectors (rad).
+        covariance: (n, n) covariance of ``parameters`` from the Jacobian at the solution (robot
+            pose corrections marginalised, scaled by the a-posteriori variance factor), or None.
+        covariance_note: what the covariance means, or why there is none.
+        observability: condition and weakly determined parameters at the solution.
+        initial_method: closed-form method of the start.
+        options: the options used.
+        frame_indices: indices (into ``problem.observations``) of the used frames.
+        point_masks: per used frame, (N,) bool mask of its corners that were used.
+        corrections_theta: (F, 6) ``pose_corrections`` as an array, in ``used_frames`` order.
+    """
+
+    setup: str
+    converged: bool
+    message: str
+    cost: str
+    initial_cost: float
+    final_cost: float
+    iterations: int
+    nfev: int
+    T_base_camera: np.ndarray | None
+    T_tcp_board: np.ndarray | None
+    T_tcp_camera: np.ndarray | None
+    T_base_board: np.ndarray | None
+    square_size: float
+    square_size_fixed: bool
+    intrinsics: Intrinsics
+    intrinsics_refined: bool
+    rms_px: float
+    per_frame_rms_px: dict
+    used_frames: tuple[str, ...]
+    rejected_frames: tuple[RejectedFrame, ...]
+    rejected_points: tuple[RejectedPoint, ...]
+    pose_corrections: dict
+    corner_sigma_px: float
+    corner_sigma_posterior_px: float
+    robot_sigma_translation_m: float | None
+    robot_sigma_rotation_rad: float | None
+    parameters: np.ndarray
+    parameter_names: tuple[str, ...]
+    covariance: np.ndarray | None
+    covariance_note: str
+    observability: ObservabilityReport | None
+    initial_method: str
+    options: SolveOptions
+    frame_indices: tuple[int, ...]
+    point_masks: tuple[np.ndarray, ...]
+    corrections_theta: np.ndarray
+
+    @property
+    def X(self) -> np.ndarray:
+        """The camera-side transform (``T_base_camera`` or ``T_tcp_camera``)."""
+        return self.T_base_camera if self.setup == "eye-to-hand" else self.T_tcp_camera
+
+    @property
+    def Y(self) -> np.ndarray:
+        """The board-side transform (``T_tcp_board`` or ``T_base_board``)."""
+        return self.T_tcp_board if self.setup == "eye-to-hand" else self.T_base_board
+
+    @property
+    def transforms(self) -> dict[str, np.ndarray]:
+        """The two solved transforms under their names."""
+        x_name, y_name = TRANSFORM_NAMES[self.setup]
+        return {x_name: self.X, y_name: self.Y}

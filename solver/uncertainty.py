@@ -1,0 +1,246 @@
+"""How accurate is the calibration? Bootstrap over frames and the Jacobian covariance.
+
+Both measure SAMPLING error: the spread the answer would have if the same cell were calibrated
+again with new corner noise and new robot pose noise. Neither measures bias from a wrong model
+(wrong intrinsics, a flexing mount, a systematic robot error); held-out validation does.
+
+Per-axis numbers: translation std (mm) along the axes of the transform's parent frame (the first
+subscript: base for ``T_base_camera``, tcp for ``T_tcp_board``), rotation std (deg) of the
+small-angle rotation ``log(R_sample R_solution^T)`` about the same parent-frame axes.
+
+The method's 4x4 matrix of standard deviations is reproduced correctly: the 6-vector
+``[t, rotation vector]`` is sampled from a Gaussian with the estimated covariance, every sample is
+turned into a 4x4 matrix, and the elementwise std is taken over all samples at the end (the
+original took it inside the loop).
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from solver.errors import ArmcalError, DegenerateDataError
+from solver.lsq import fit, free_indices
+from solver.observability import check_problem
+from solver.problem import TRANSFORM_NAMES, CalibrationProblem
+from solver.refine import _layout
+from solver.residuals import left_jacobian, start_vector
+from solver.result import CalibrationResult
+
+BOOTSTRAP_MEASURES = ("bootstrap over whole frames: sampling error from corner noise and robot "
+                      "pose noise (frames resampled with replacement, each resample re-solved); "
+                      "not bias from a wrong model")
+#: Resamples further than this many robust sds from the median on any parameter are left out of
+#: the bootstrap covariance. With few frames, a resample can lose the rotation diversity of the
+#: design (e.g. 5 distinct frames rotating about nearly one axis) and land tens of sds away: an
+#: artefact of resampling the design, not part of the sampling error at the given design. For
+#: Gaussian sampling error the cut drops < 0.1 % of the resamples.
+OUTLYING_SD = 4.0
+JACOBIAN_MEASURES = ("linearised covariance from the Jacobian at the solution: sampling error "
+                     "from corner noise and robot pose noise under the noise model; not bias "
+                     "from a wrong model")
+
+
+@dataclass(frozen=True)
+class AxisStd:
+    """Per-axis standard deviations of one transform.
+
+    Attributes:
+        translation_std_mm: (3,) along the parent frame's axes.
+        rotation_std_deg: (3,) small-angle rotation about the parent frame's axes.
+        frame: which axes (e.g. ``"base"``).
+        matrix_std: (4, 4) Monte-Carlo elementwise std of the 4x4 matrix (translation column in
+            metres, rotation entries dimensionless).
+    """
+
+    translation_std_mm: np.ndarray
+    rotation_std_deg: np.ndarray
+    frame: str
+    matrix_std: np.ndarray
+
+
+@dataclass(frozen=True)
+class Uncertainty:
+    """Uncertainty of a solution.
+
+    Attributes:
+        method: ``"bootstrap"`` or ``"jacobian"``.
+        measures: what the numbers measure, in words.
+        transforms: transform name -> :class:`AxisStd`.
+        square_size_std_mm: std of the square size (mm).
+        parameter_std: (13,) std of the 13 numbers (m, rad (rotation-vector components), m).
+        covariance: (13, 13) covariance of ``[t_X, dtheta_X, t_Y, dtheta_Y, s]`` (m, rad
+            small-angle about parent axes, m).
+        n_resamples, n_failed: bootstrap resamples requested and failed (degenerate or not
+            solved; 0 for jacobian).
+        n_outlying: resamples left out of the covariance as more than ``OUTLYING_SD`` robust
+            sds from the median (see there).
+        seed: the seed used.
+    """
+
+    method: str
+    measures: str
+    transforms: dict
+    square_size_std_mm: float
+    parameter_std: np.ndarray
+    covariance: np.ndarray
+    n_resamples: int = 0
+    n_failed: int = 0
+    n_outlying: int = 0
+    seed: int | None = None
+
+
+def _parent(name: str) -> str:
+    return name.split("_")[1]
+
+
+def monte_carlo_matrix_std(params6: np.ndarray, cov6: np.ndarray, n: int,
+                           rng: np.random.Generator) -> np.ndarray:
+    """(4, 4) elementwise std of ``T(p)`` for ``p ~ N(params6, cov6)``, ``p = [t, rotvec]``."""
+    p = rng.multivariate_normal(np.asarray(params6, float), np.asarray(cov6, float), size=n,
+                                method="eigh")
+    T = np.zeros((n, 4, 4))
+    T[:, :3, :3] = Rotation.from_rotvec(p[:, 3:]).as_matrix()
+    T[:, :3, 3] = p[:, :3]
+    T[:, 3, 3] = 1.0
+    return T.std(axis=0, ddof=1)
+
+
+def _unwrap(rv: np.ndarray, ref: np.ndarray) -> np.ndarray:
+    """Rotation vectors (B, 3) re-expressed as the equivalent vector closest to ``ref``."""
+    ang = np.linalg.norm(rv, axis=1, keepdims=True)
+    alt = rv - 2 * np.pi * rv / np.maximum(ang, 1e-300)
+    use = np.linalg.norm(alt - ref, axis=1) < np.linalg.norm(rv - ref, axis=1)
+    return np.where(use[:, None], alt, rv)
+
+
+def _core(x: np.ndarray, k: float = OUTLYING_SD) -> np.ndarray:
+    """(B,) mask of the rows of ``x`` (B, n) within ``k`` robust sds (1.4826 MAD) of the median
+    on every column (columns without spread, e.g. a fixed square size, are ignored)."""
+    med = np.median(x, axis=0)
+    mad = 1.4826 * np.median(np.abs(x - med), axis=0)
+    ok = mad > 0
+    if not np.any(ok):
+        return np.ones(x.shape[0], bool)
+    return np.all(np.abs(x - med)[:, ok] <= k * mad[ok], axis=1)
+
+
+def _summarise(method, measures, setup, params13, samples13, cov_param, n_mc, rng, **kw):
+    """Build :class:`Uncertainty` from (13,) params and either (B, 13) samples (bootstrap) or
+    a (13, 13) parameter covariance (jacobian)."""
+    if samples13 is not None:
+        s = samples13.copy()
+        s[:, 3:6] = _unwrap(s[:, 3:6], params13[3:6])
+        s[:, 9:12] = _unwrap(s[:, 9:12], params13[9:12])
+        pert = s - params13
+        for sl, ref in ((slice(3, 6), params13[3:6]), (slice(9, 12), params13[9:12])):
+            R0 = Rotation.from_rotvec(ref)
+            pert[:, sl] = (Rotation.from_rotvec(s[:, sl]) * R0.inv()).as_rotvec()
+        core = _core(pert)
+        kw["n_outlying"] = int(np.sum(~core))
+        cov_param = np.cov(s[core], rowvar=False, ddof=1)
+        cov_axes = np.cov(pert[core], rowvar=False, ddof=1)
+    else:
+        M = np.eye(13)
+        M[3:6, 3:6] = left_jacobian(params13[3:6])
+        M[9:12, 9:12] = left_jacobian(params13[9:12])
+        cov_axes = M @ cov_param @ M.T
+    out = {}
+    for name, sl in zip(TRANSFORM_NAMES[setup], (slice(0, 6), slice(6, 12)), strict=True):
+        d = np.sqrt(np.maximum(np.diag(cov_axes)[sl], 0.0))
+        mc = monte_carlo_matrix_std(params13[sl], cov_param[sl, sl], n_mc, rng)
+        out[name] = AxisStd(d[:3] * 1e3, np.rad2deg(d[3:]), _parent(name), mc)
+    return Uncertainty(method, measures, out, float(np.sqrt(max(cov_axes[12, 12], 0.0)) * 1e3),
+                       np.sqrt(np.maximum(np.diag(cov_param), 0.0)), cov_axes, **kw)
+
+
+def jacobian_uncertainty(result: CalibrationResult, n_monte_carlo: int = 4000,
+                         seed: int = 0) -> Uncertainty:
+    """Per-axis stds from ``result.covariance`` (the Jacobian at the solution)."""
+    if result.covariance is None:
+        raise ArmcalError(f"no covariance in the result: {result.covariance_note}")
+    return _summarise("jacobian", JACOBIAN_MEASURES, result.setup, result.parameters[:13], None,
+                      result.covariance[:13, :13], n_monte_carlo,
+                      np.random.default_rng(seed), seed=seed)
+
+
+# --- bootstrap ----------------------------------------------------------------------------
+
+_WORKER: dict = {}
+
+
+def _init_worker(problem: CalibrationProblem, result: CalibrationResult) -> None:
+    _WORKER["problem"], _WORKER["result"] = problem, result
+
+
+def resolve_resample(problem: CalibrationProblem, result: CalibrationResult,
+                     sample: np.ndarray) -> np.ndarray | None:
+    """Re-solve on the used frames picked by ``sample`` (indices into ``result.used_frames``,
+    repeats allowed), from the full solution, same options and noise levels, no rejection.
+    Returns the (13,) parameters, or None when the resample cannot determine them."""
+    opt = result.options
+    frames = [result.frame_indices[k] for k in sample]
+    try:
+        check_problem(problem, frames=sorted(set(frames)))
+    except DegenerateDataError:
+        return None
+    masks = {result.frame_indices[k]: result.point_masks[k] for k in set(sample.tolist())}
+    robust = opt.cost == "robust"
+    sig = (result.robot_sigma_translation_m or 1.0, result.robot_sigma_rotation_rad or 1.0)
+    L = _layout(problem, frames, masks, opt, result.corner_sigma_px, sig, result.intrinsics,
+                robust)
+    theta0 = start_vector(L, result.X, result.Y, result.square_size,
+                          result.corrections_theta[np.asarray(sample)] if robust else None)
+    loss = opt.loss if robust else None
+    f = fit(L, theta0, free_indices(L, opt.fix_square_size), loss, opt.loss_scale, opt.max_nfev,
+            jacobian=False, tol=1e-8)   # changes the answer by ~1e-7 mm, 1e-6 of its std
+    if not np.all(np.isfinite(f.theta[:13])):
+        return None
+    out = f.theta[:13].copy()
+    out[12] *= L.s0
+    return out
+
+
+def _run_chunk(samples: list) -> list:
+    p, r = _WORKER["problem"], _WORKER["result"]
+    return [resolve_resample(p, r, s) for s in samples]
+
+
+def bootstrap(problem: CalibrationProblem, result: CalibrationResult, n_resamples: int = 100,
+              seed: int = 0, workers: int = 2, n_monte_carlo: int = 4000) -> Uncertainty:
+    """Bootstrap over whole frames: ``n_resamples`` resamples of the used frames with
+    replacement (drawn up front from ``np.random.default_rng(seed)``), each refined from the full
+    solution; ``workers`` processes (at most 2; 1 runs in this process). The answer depends only
+    on the seed, not on the number of workers."""
+    rng = np.random.default_rng(seed)
+    F = len(result.frame_indices)
+    samples = [rng.integers(0, F, size=F) for _ in range(n_resamples)]
+    workers = max(1, min(int(workers), 2))
+    if workers == 1:
+        _init_worker(problem, result)
+        try:
+            outs = _run_chunk(samples)
+        finally:
+            _WORKER.clear()
+    else:
+        chunks = [samples[i::workers * 4] for i in range(workers * 4)]
+        ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
+        with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker,
+                                 initargs=(problem, result)) as pool:
+            parts = list(pool.map(_run_chunk, chunks))
+        outs = [None] * n_resamples
+        for i, part in enumerate(parts):
+            for j, o in enumerate(part):
+                outs[i + j * workers * 4] = o
+    good = np.array([o for o in outs if o is not None])
+    if good.shape[0] < 2:
+        raise ArmcalError(f"bootstrap failed: only {good.shape[0]} of {n_resamples} resamples "
+                          "could be solved")
+    params = np.concatenate([result.parameters[:12], [result.square_size]])
+    return _summarise("bootstrap", BOOTSTRAP_MEASURES, result.setup, params, good, None,
+                      n_monte_carlo, rng, n_resamples=n_resamples,
+                      n_failed=n_resamples - good.shape[0], seed=seed)

@@ -1,0 +1,77 @@
+"""PnP board poses and OpenCV's seven closed-form hand-eye methods, with the right conventions."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from solver.errors import DegenerateDataError
+from solver.initial_guess import METHODS, initial_guess
+from solver.problem import CalibrationProblem
+from solver.transforms import rotation_angle_between
+
+SETUPS = ["eye-to-hand", "eye-in-hand"]
+EXACT = {"corner_sigma_px": 0.0, "robot_sigma_translation_m": 0.0,
+         "robot_sigma_rotation_rad": 0.0}
+
+
+@pytest.mark.parametrize("setup", SETUPS)
+def test_every_method_recovers_exact_data(synthetic_scene, setup):
+    """With exact data each method is exact: a wrong argument convention (e.g. not inverting the
+    tool poses for eye-to-hand) would put it centimetres to metres off."""
+    problem, truth = synthetic_scene(21, setup=setup, n_poses=12, **EXACT)
+    guess = initial_guess(problem)
+    assert set(guess.candidates) == set(METHODS) and len(METHODS) == 7
+    for name, c in guess.candidates.items():
+        assert c.error is None, name
+        assert np.linalg.norm(c.X[:3, 3] - truth.X[:3, 3]) < 1e-6, name
+        assert np.linalg.norm(c.Y[:3, 3] - truth.Y[:3, 3]) < 1e-6, name
+        assert rotation_angle_between(c.X, truth.X) < 1e-6, name
+        assert c.rms_px < 1e-4, name
+    assert guess.names == (("T_base_camera", "T_tcp_board") if setup == "eye-to-hand"
+                           else ("T_tcp_camera", "T_base_board"))
+
+
+@pytest.mark.parametrize("setup", SETUPS)
+def test_best_candidate_is_the_lowest_reprojection_cost(synthetic_scene, setup):
+    problem, _ = synthetic_scene(22, setup=setup, n_poses=15, nominal_factor=1.025)
+    guess = initial_guess(problem)
+    rms = {k: c.rms_px for k, c in guess.candidates.items()}
+    assert guess.method == min(rms, key=rms.get)
+    assert np.array_equal(guess.X, guess.candidates[guess.method].X)
+    assert not np.allclose(guess.X, np.eye(4))        # never an identity start
+
+
+def test_wrong_nominal_square_size_biases_closed_form(synthetic_scene):
+    """method.md: with a 2.5 % square-size error the closed-form methods put the camera
+    ~10-20 mm off (every PnP translation scales with the board). Exact data isolate the bias.
+    OpenCV's ANDREFF solves a scale factor and gets the camera right, but then the board offset
+    (from the nominal-scale PnP poses) is off instead: no method gets both."""
+    problem, truth = synthetic_scene(23, n_poses=15, nominal_factor=1.025, **EXACT)
+    guess = initial_guess(problem)
+    for name, c in guess.candidates.items():
+        e_x = np.linalg.norm(c.X[:3, 3] - truth.X[:3, 3])
+        e_y = np.linalg.norm(c.Y[:3, 3] - truth.Y[:3, 3])
+        assert max(e_x, e_y) > 0.005, name
+        if name != "ANDREFF":
+            assert e_x > 0.005, name
+
+
+def test_corner_sigma_is_estimated_from_pnp_residuals(synthetic_scene):
+    problem, _ = synthetic_scene(24, n_poses=20, corner_sigma_px=0.25)
+    guess = initial_guess(problem)
+    # per-frame estimates have 102 degrees of freedom (14 % sd); the median of 20 is within ~5 %
+    assert guess.corner_sigma_px == pytest.approx(0.25, rel=0.12)
+    assert set(guess.T_camera_board) == set(problem.frame_ids)
+
+
+def test_too_few_frames_with_a_pose(synthetic_scene):
+    problem, _ = synthetic_scene(25, n_poses=6)
+    obs = list(problem.observations)
+    # four frames see too few corners for PnP
+    for k in range(4):
+        o = obs[k]
+        obs[k] = type(o)(o.frame_id, o.T_base_tcp, o.corner_ids[:4], o.corners_px[:4])
+    small = CalibrationProblem(problem.setup, problem.board, problem.intrinsics, tuple(obs))
+    with pytest.raises(DegenerateDataError, match="only 2 frames"):
+        initial_guess(small)

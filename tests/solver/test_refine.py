@@ -1,0 +1,207 @@
+"""Refinement: accuracy vs the Cramer-Rao bound, square size, outliers, trimmed cost, flags.
+
+Tolerances are multiples of the scene's Cramer-Rao bound (CRB): for an efficient estimator the
+squared error over the bound's trace is a weighted chi-square of 3 degrees of freedom divided
+by 3, so |error| > 4 x RMS-CRB has probability < 1e-4 even when one axis dominates (chi2_1 > 16).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from solver.camera_model import Intrinsics, project_board
+from solver.cramer_rao import cramer_rao_bound
+from solver.initial_guess import METHODS, initial_guess
+from solver.problem import CalibrationProblem, SolveOptions
+from solver.refine import solve
+from solver.residuals import evaluate, make_layout, sparse_jacobian, start_vector
+from solver.transforms import T_from_params, invert_T, params_of, rotation_angle_between
+
+SETUPS = ["eye-to-hand", "eye-in-hand"]
+
+
+def _errors(result, truth):
+    """(camera position error mm, camera rotation error deg)."""
+    return (np.linalg.norm(result.X[:3, 3] - truth.X[:3, 3]) * 1e3,
+            np.rad2deg(rotation_angle_between(result.X, truth.X)))
+
+
+@pytest.mark.parametrize("setup", SETUPS)
+@pytest.mark.parametrize("seed", [31, 32])
+def test_robust_solve_is_within_a_few_crb(solved_scene, setup, seed):
+    problem, truth, res = solved_scene(seed, setup=setup, n_poses=20, nominal_factor=1.025)
+    crb = cramer_rao_bound(problem, truth)
+    e_t, e_r = _errors(res, truth)
+    assert res.converged
+    assert e_t < 4 * crb.camera.position_rms_mm
+    assert e_r < 4 * crb.camera.rotation_rms_deg
+    assert abs(res.square_size - truth.square_size) < 4 * crb.square_size_std_m
+    assert res.rejected_frames == () and res.rejected_points == ()
+    names = ("T_base_camera", "T_tcp_board") if setup == "eye-to-hand" else (
+        "T_tcp_camera", "T_base_board")
+    assert set(res.transforms) == set(names)
+    assert getattr(res, names[0]) is res.X and getattr(res, names[1]) is res.Y
+    others = {"T_base_camera", "T_tcp_board", "T_tcp_camera", "T_base_board"} - set(names)
+    assert all(getattr(res, n) is None for n in others)
+
+
+def test_wrong_nominal_square_is_solved_while_closed_form_is_biased(solved_scene):
+    problem, truth, res = solved_scene(33, n_poses=25, nominal_factor=1.025)
+    guess = initial_guess(problem)
+    closed = np.linalg.norm(guess.X[:3, 3] - truth.X[:3, 3]) * 1e3
+    e_t, _ = _errors(res, truth)
+    crb = cramer_rao_bound(problem, truth)
+    assert closed > 10.0                              # method.md: ~20 mm on a typical cell
+    assert e_t < 0.5                                  # "a fraction of a millimetre"
+    assert abs(res.square_size / truth.square_size - 1) < 4 * crb.square_size_std_m / 0.025
+    assert not res.square_size_fixed
+
+
+@pytest.mark.parametrize("setup", SETUPS)
+def test_outlier_frames_are_rejected_and_named(solved_scene, setup):
+    problem, truth, res = solved_scene(34, setup=setup, n_poses=25, n_outlier_frames=3,
+                                       nominal_factor=1.025)
+    assert {r.frame_id for r in res.rejected_frames} == set(truth.outlier_frame_ids)
+    for r in res.rejected_frames:
+        assert "mm" in r.reason and "\n" not in r.reason
+        # the reason quantifies the bad pose: the offset was 20 mm
+        mm = float(r.reason.split("reported tool pose is ")[1].split(" mm")[0])
+        assert 17 < mm < 23
+    inliers = [k for k, f in enumerate(problem.frame_ids) if f not in truth.outlier_frame_ids]
+    crb = cramer_rao_bound(problem, truth, frames=inliers)
+    e_t, e_r = _errors(res, truth)
+    assert e_t < 4 * crb.camera.position_rms_mm and e_r < 4 * crb.camera.rotation_rms_deg
+    assert set(res.used_frames) == {problem.frame_ids[k] for k in inliers}
+
+
+def test_plain_least_squares_is_fooled_by_outliers(solved_scene):
+    problem, truth, _ = solved_scene(34, n_poses=25, n_outlier_frames=3, nominal_factor=1.025)
+    plain = solve(problem, SolveOptions(cost="plain"))
+    assert plain.rejected_frames == ()
+    assert _errors(plain, truth)[0] > 1.0
+
+
+def _independent_trimmed_rms(problem, result, trim=0.2):
+    """method.md's cost from the result's transforms, through camera_model only."""
+    d = []
+    pts = problem.board.corner_points(result.square_size)
+    for o in problem.observations:
+        if problem.setup == "eye-to-hand":
+            T = invert_T(result.X) @ o.T_base_tcp @ result.Y
+        else:
+            T = invert_T(result.X) @ invert_T(o.T_base_tcp) @ result.Y
+        px = project_board(T, pts[o.corner_ids], result.intrinsics)
+        d.append(np.linalg.norm(px - o.corners_px, axis=1))
+    d = np.sort(np.concatenate(d))
+    return float(np.sqrt(np.mean(d[:int(round((1 - trim) * d.size))] ** 2)))
+
+
+def test_trimmed_cost_is_the_methods_cost_at_a_local_minimum(synthetic_scene):
+    problem, truth = synthetic_scene(35, n_poses=15, nominal_factor=1.025, n_outlier_frames=1)
+    res = solve(problem, SolveOptions(cost="trimmed"))
+    assert res.cost == "trimmed" and res.converged
+    value = _independent_trimmed_rms(problem, res)
+    assert res.final_cost == pytest.approx(value, rel=1e-9)
+    assert res.final_cost < res.initial_cost
+    n_all = sum(o.corner_ids.size for o in problem.observations)
+    assert len(res.rejected_points) == n_all - round(0.8 * n_all)
+    # local minimum: no single-parameter step of 1e-5 (m, rad, or 1e-5 relative size) lowers it
+    base = value
+    for which in ("X", "Y"):
+        for k in range(6):
+            for sgn in (-1, 1):
+                p = params_of(getattr(res, which)).copy()
+                p[k] += sgn * 1e-5
+                moved = _Moved(res, **{which: T_from_params(p)})
+                assert _independent_trimmed_rms(problem, moved) > base - 1e-9
+    e_t, _ = _errors(res, truth)
+    assert e_t < 1.0      # the outlier frame's corners fall in the trimmed 20 %
+
+
+class _Moved:
+    def __init__(self, res, X=None, Y=None):
+        self.X = res.X if X is None else X
+        self.Y = res.Y if Y is None else Y
+        self.square_size, self.intrinsics = res.square_size, res.intrinsics
+
+
+def test_fixed_square_size_is_kept_and_reported(synthetic_scene):
+    problem, _ = synthetic_scene(36, n_poses=12)
+    res = solve(problem, SolveOptions(fix_square_size=True))
+    assert res.square_size == problem.board.square_size and res.square_size_fixed
+    assert np.all(res.covariance[12] == 0)
+    assert "square size fixed" in res.covariance_note
+
+
+def test_intrinsics_refinement_is_explicit(synthetic_scene):
+    problem, truth = synthetic_scene(37, n_poses=25)
+    K = truth.intrinsics.K.copy()
+    K[0, 0] *= 1.01
+    K[0, 2] += 4.0
+    wrong = Intrinsics(1280, 720, K, truth.intrinsics.dist)
+    p = CalibrationProblem(problem.setup, problem.board, wrong, problem.observations)
+    fixed = solve(p)
+    refined = solve(p, SolveOptions(refine_intrinsics=True))
+    assert not fixed.intrinsics_refined and np.array_equal(fixed.intrinsics.K, wrong.K)
+    assert refined.intrinsics_refined and "fx" in refined.parameter_names
+    sd = np.sqrt(np.diag(refined.covariance))
+    i_fx, i_cx = refined.parameter_names.index("fx"), refined.parameter_names.index("cx")
+    # refined values within 5 of their own standard deviations of the truth
+    assert abs(refined.intrinsics.K[0, 0] - truth.intrinsics.K[0, 0]) < 5 * sd[i_fx]
+    assert abs(refined.intrinsics.K[0, 2] - truth.intrinsics.K[0, 2]) < 5 * sd[i_cx]
+    assert refined.rms_px < fixed.rms_px
+    assert _errors(refined, truth)[0] < _errors(fixed, truth)[0]
+
+
+def test_same_input_gives_identical_result(synthetic_scene):
+    problem, _ = synthetic_scene(38, n_poses=12, n_outlier_frames=1)
+    a, b = solve(problem), solve(problem)
+    assert np.array_equal(a.X, b.X) and np.array_equal(a.Y, b.Y)
+    assert a.square_size == b.square_size and np.array_equal(a.covariance, b.covariance)
+    assert a.rejected_frames == b.rejected_frames
+
+
+def test_result_fields_and_jacobian_covariance_match_the_crb(solved_scene):
+    problem, truth, res = solved_scene(39, n_poses=20)
+    assert set(res.per_frame_rms_px) == set(res.used_frames) == set(problem.frame_ids)
+    assert all(v.shape == (6,) for v in res.pose_corrections.values())
+    assert res.robot_sigma_translation_m == SolveOptions().robot_sigma_translation_m
+    C = res.covariance[:13, :13]
+    assert np.allclose(C, C.T) and np.all(np.linalg.eigvalsh(C) > 0)
+    crb = cramer_rao_bound(problem, truth)
+    # same model and noise levels, evaluated at the estimate instead of the truth and with the
+    # estimated corner sigma: the translation variances agree within 30 %
+    sd_t = np.sqrt(np.diag(C)[:3]) * 1e3
+    assert np.allclose(sd_t, crb.camera.position_std_mm, rtol=0.3)
+    assert res.corner_sigma_px == pytest.approx(truth.config.corner_sigma_px, rel=0.15)
+    assert res.observability.condition_number > 1 and res.observability.weak_parameters == ()
+    assert res.options == SolveOptions() and res.initial_method in METHODS
+
+
+@pytest.mark.parametrize("setup", SETUPS)
+@pytest.mark.parametrize("intr", [False, True])
+def test_analytic_jacobian_matches_finite_differences(synthetic_scene, setup, intr):
+    problem, truth = synthetic_scene(40, setup=setup, n_poses=4)
+    L = make_layout(problem, corrections=True, refine_intrinsics=intr, sigma_px=0.15)
+    theta = start_vector(L, truth.X, truth.Y, truth.square_size, truth.delta)
+    theta = theta + np.random.default_rng(0).normal(size=theta.size) * 1e-3
+    J = sparse_jacobian(L, theta).toarray()
+    for k in range(theta.size):
+        h = 1e-6 * max(1.0, abs(theta[k]))
+        e = np.zeros(theta.size)
+        e[k] = h
+        num = (evaluate(L, theta + e) - evaluate(L, theta - e)) / (2 * h)
+        # central differences: truncation ~h^2, rounding ~1e-16/h -> 1e-6 relative
+        assert np.allclose(J[:, k], num, atol=1e-5 * max(1.0, np.abs(num).max())), k
+
+
+def test_robot_sigma_can_be_estimated_from_the_data(synthetic_scene):
+    """Robot noise 4x / 3x the defaults: variance components recover it. 30 frames give ~70
+    redundant translation components (estimate sd ~9 %: 25 % is ~3 sd) and fewer for rotation."""
+    problem, truth = synthetic_scene(71, n_poses=30, robot_sigma_translation_m=2e-4,
+                                     robot_sigma_rotation_rad=float(np.deg2rad(0.03)))
+    res = solve(problem, SolveOptions(estimate_robot_sigma=True))
+    assert res.robot_sigma_translation_m == pytest.approx(2e-4, rel=0.25)
+    assert res.robot_sigma_rotation_rad == pytest.approx(np.deg2rad(0.03), rel=0.35)
+    assert res.options.estimate_robot_sigma

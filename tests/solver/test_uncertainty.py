@@ -1,0 +1,88 @@
+"""Bootstrap and Jacobian uncertainty: deterministic, labelled, and calibrated against the truth."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from solver.cramer_rao import cramer_rao_bound
+from solver.refine import solve
+from solver.synthetic import SceneConfig, make_scene
+from solver.uncertainty import bootstrap, jacobian_uncertainty, monte_carlo_matrix_std
+
+
+def test_same_seed_identical_and_independent_of_worker_count(solved_scene):
+    problem, _, res = solved_scene(61, n_poses=12)
+    a = bootstrap(problem, res, n_resamples=8, seed=3, workers=1, n_monte_carlo=200)
+    b = bootstrap(problem, res, n_resamples=8, seed=3, workers=2, n_monte_carlo=200)
+    c = bootstrap(problem, res, n_resamples=8, seed=4, workers=1, n_monte_carlo=200)
+    assert np.array_equal(a.covariance, b.covariance)
+    for name in a.transforms:
+        assert np.array_equal(a.transforms[name].matrix_std, b.transforms[name].matrix_std)
+    assert not np.array_equal(a.covariance, c.covariance)
+
+
+def test_labels_frames_and_shapes(solved_scene):
+    problem, _, res = solved_scene(61, n_poses=12)
+    u = bootstrap(problem, res, n_resamples=8, seed=0, workers=1, n_monte_carlo=200)
+    j = jacobian_uncertainty(res, n_monte_carlo=200)
+    for x in (u, j):
+        assert "sampling error" in x.measures and "not bias" in x.measures
+        assert set(x.transforms) == {"T_base_camera", "T_tcp_board"}
+        assert x.transforms["T_base_camera"].frame == "base"
+        assert x.transforms["T_tcp_board"].frame == "tcp"
+        s = x.transforms["T_base_camera"]
+        assert s.translation_std_mm.shape == (3,) and s.rotation_std_deg.shape == (3,)
+        assert s.matrix_std.shape == (4, 4) and np.all(s.matrix_std[3] == 0)
+        assert x.parameter_std.shape == (13,) and x.square_size_std_mm > 0
+    assert u.method == "bootstrap" and u.n_resamples == 8 and u.n_failed == 0
+
+
+def test_monte_carlo_matrix_std_is_taken_over_all_samples():
+    """The original code took the std inside the loop; done right, the translation column's std
+    is the translation sigma and a small rotation about z shows as sigma_rz in R[0, 1]."""
+    cov = np.diag([1e-6, 4e-6, 9e-6, 0.0, 0.0, 1e-6])
+    m = monte_carlo_matrix_std(np.zeros(6), cov, 20000, np.random.default_rng(0))
+    # 20000 samples: std estimates within 0.5 % (1 sigma); allow 3 %
+    assert m[:3, 3] == pytest.approx([1e-3, 2e-3, 3e-3], rel=0.03)
+    assert m[0, 1] == pytest.approx(1e-3, rel=0.03) and m[1, 0] == pytest.approx(1e-3, rel=0.03)
+    assert m[2, 2] < 1e-9 and np.all(m[3] == 0)
+
+
+def test_jacobian_uncertainty_matches_the_crb(solved_scene):
+    problem, truth, res = solved_scene(62, n_poses=20)
+    j = jacobian_uncertainty(res, n_monte_carlo=200)
+    crb = cramer_rao_bound(problem, truth)
+    # same model at the estimate instead of the truth, estimated corner sigma: within 30 %
+    s = j.transforms["T_base_camera"]
+    assert np.allclose(s.translation_std_mm, crb.camera.position_std_mm, rtol=0.3)
+    assert np.allclose(s.rotation_std_deg, crb.camera.rotation_std_deg, rtol=0.3)
+
+
+def test_std_matches_the_actual_error_spread_over_scenes():
+    """30 scenes (both setups, 12 frames), 10 resamples each: the RMS of the predicted per-axis
+    std against the RMS of the actual per-axis errors. 90 error components give the RMS error a
+    relative sd of about 1/sqrt(180) = 7.5 %; the bootstrap std averaged over 90 components of
+    10 resamples adds ~3 %. A correct std lands in 0.7-1.4 with > 4 sd to spare; a std off by
+    2x (the original's class of bug) cannot."""
+    err, sb, sj = [], [], []
+    for i in range(30):
+        setup = "eye-to-hand" if i % 2 == 0 else "eye-in-hand"
+        problem, truth = make_scene(500 + i, SceneConfig(setup=setup, n_poses=12,
+                                                         nominal_factor=1.025))
+        res = solve(problem)
+        u = bootstrap(problem, res, n_resamples=10, seed=i, workers=1, n_monte_carlo=10)
+        j = jacobian_uncertainty(res, n_monte_carlo=10)
+        name = next(iter(u.transforms))
+        d_rot = (Rotation.from_matrix(res.X[:3, :3])
+                 * Rotation.from_matrix(truth.X[:3, :3]).inv()).as_rotvec()
+        err.append(np.r_[(res.X[:3, 3] - truth.X[:3, 3]) * 1e3, np.rad2deg(d_rot)])
+        for lst, x in ((sb, u), (sj, j)):
+            t = x.transforms[name]
+            lst.append(np.r_[t.translation_std_mm, t.rotation_std_deg])
+    err, sb, sj = np.array(err), np.array(sb), np.array(sj)
+    for s in (sb, sj):
+        for sl in (slice(0, 3), slice(3, 6)):
+            ratio = np.sqrt(np.mean(s[:, sl] ** 2) / np.mean(err[:, sl] ** 2))
+            assert 0.7 < ratio < 1.4, ratio
