@@ -8,8 +8,6 @@ validation failure, 2 bad input or degenerate data (also typer's own usage error
 from __future__ import annotations
 
 import functools
-import sys
-from pathlib import Path
 
 import typer
 from rich.console import Console
@@ -62,8 +60,4 @@ def main() -> None:
     app(prog_name="armcal")
 
 
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
-
-
-__all__ = ["app", "console", "err_console", "handle_errors", "main", "warn", "Path"]
+__all__ = ["app", "console", "err_console", "handle_errors", "main", "warn"]

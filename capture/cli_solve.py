@@ -15,7 +15,8 @@ from solver.errors import InputError
 def solve_session(session_dir: Path, *, cost: str = "robust", fix_square_size: bool = False,
                   refine_intrinsics: bool | None = None, n_bootstrap: int = 100, seed: int = 0,
                   workers: int = 2, robot_sigma_mm: float | None = None,
-                  robot_sigma_deg: float | None = None, folds: int = 0,
+                  robot_sigma_deg: float | None = None, estimate_robot_sigma: bool = False,
+                  folds: int = 0,
                   frame_ids: set[str] | None = None):
     """Detect (cached), solve, estimate uncertainty; returns (data for the file, result, sp)."""
     from capture.calibration_file import calibration_dict
@@ -36,7 +37,8 @@ def solve_session(session_dir: Path, *, cost: str = "robust", fix_square_size: b
     if refine_intrinsics is None:  # auto: refine what was estimated from these same frames
         refine_intrinsics = sp.intrinsics_source == "estimated"
     kwargs: dict = {"cost": cost, "fix_square_size": fix_square_size,
-                    "refine_intrinsics": refine_intrinsics}
+                    "refine_intrinsics": refine_intrinsics,
+                    "estimate_robot_sigma": estimate_robot_sigma}
     if robot_sigma_mm is not None:
         kwargs["robot_sigma_translation_m"] = robot_sigma_mm / 1000.0
     if robot_sigma_deg is not None:
@@ -133,6 +135,8 @@ def solve_cmd(
                                          help="Robot pose noise per axis, mm."),
     robot_sigma_deg: float = typer.Option(None, "--robot-sigma-deg",
                                           help="Robot rotation noise per axis, deg."),
+    estimate_robot_sigma: bool = typer.Option(
+        False, "--estimate-robot-sigma", help="Estimate the robot pose noise from the data."),
     folds: int = typer.Option(5, "--folds", min=0, help="k-fold cross-validation (0: off)."),
 ) -> None:
     """Solve a session: camera pose, board pose, square size, with error bars."""
@@ -142,7 +146,7 @@ def solve_cmd(
         session_dir, cost=cost, fix_square_size=fix_square_size,
         refine_intrinsics=refine_intrinsics, n_bootstrap=n_bootstrap, seed=seed,
         workers=workers, robot_sigma_mm=robot_sigma_mm, robot_sigma_deg=robot_sigma_deg,
-        folds=folds)
+        estimate_robot_sigma=estimate_robot_sigma, folds=folds)
     target = out or Path(session_dir) / "calibration.yaml"
     save_yaml(target, data)
     print_summary(data, result)
