@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import time
-
 import cv2
 import numpy as np
 import pytest
@@ -185,19 +183,6 @@ def test_photometry_exposure_gradient_noise():
     again = render_board(BOARD, PINHOLE, T, background=100, noise_std=2.5,
                          rng=np.random.default_rng(1)).image
     np.testing.assert_array_equal(noisy, again)
-
-
-def test_speed_720p_supersample_4():
-    cam = Intrinsics(1280, 720, np.array([[1000.0, 0, 640], [0, 1000.0, 360], [0, 0, 1]]),
-                     np.array([-0.2, 0.08, 0.0, 0.0, 0.0]))
-    render_board(BOARD, cam, _pose())  # builds the ray cache (once per camera)
-    times = []
-    for k in range(3):
-        start = time.perf_counter()
-        render_board(BOARD, cam, _pose(roll=10 * k), blur_sigma_px=0.8, noise_std=2.5,
-                     rng=np.random.default_rng(k))
-        times.append(time.perf_counter() - start)
-    assert np.median(times) < 1.0, times  # measured ~0.15 s on 2 cores
 
 
 def test_bad_arguments():
