@@ -28,7 +28,6 @@ are kept raw for the drivers' own ``from_dict`` (:mod:`capture.cli_drivers`).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from importlib.resources import files
 from pathlib import Path
@@ -36,6 +35,9 @@ from pathlib import Path
 import numpy as np
 
 from capture.yaml_files import load_board, load_intrinsics, load_yaml
+from drivers.config_values import limits_from_dict, number
+from drivers.config_values import mapping as _mapping
+from drivers.config_values import vector as _vector
 from drivers.protocols import MotionLimits
 from solver.board import BoardSpec, board_from_dict
 from solver.camera_model import Intrinsics
@@ -46,8 +48,6 @@ SETUPS = ("eye-to-hand", "eye-in-hand")
 ROBOT_DRIVERS = ("sim", "ur")
 CAMERA_DRIVERS = ("sim", "v4l2")
 TOP_KEYS = ("setup", "board", "intrinsics", "robot", "camera", "truth", "plan", "validation")
-LIMIT_KEYS = ("workspace_min", "workspace_max", "max_speed", "max_acceleration",
-              "max_joint_speed", "max_joint_acceleration")
 SETTLE_KEYS = ("dwell_s", "speed_tol", "timeout_s")
 
 
@@ -178,18 +178,6 @@ def cell_config_from_dict(data, where: str, base_dir: Path | None = None,
 
 
 # ---- sections --------------------------------------------------------------------------------
-def _mapping(value, key: str, where: str, allowed: tuple[str, ...] | None = None) -> dict:
-    if not isinstance(value, dict):
-        what = f"'{key}'" if key else "the cell config"
-        raise InputError(f"{where}: {what} must be a mapping, got {type(value).__name__}")
-    for name in value if allowed is not None else ():
-        if name not in allowed:
-            full = f"{key}.{name}" if key else str(name)
-            raise InputError(f"{where}: unknown key '{full}' (expected one of: "
-                             f"{', '.join(allowed)})")
-    return value
-
-
 def _board(value, base: Path, where: str) -> BoardSpec:
     if isinstance(value, str):
         return load_board(base / value)
@@ -213,19 +201,7 @@ def _intrinsics(value, base: Path, where: str) -> Intrinsics | None:
 
 
 def _number(value, key: str, where: str, *, positive: bool = True) -> float:
-    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-    if not ok or (value <= 0 if positive else value < 0):
-        raise InputError(f"{where}: '{key}' must be a {'positive' if positive else 'non-negative'}"
-                         f" number, got {value!r}")
-    return float(value)
-
-
-def _vector(value, n: int, key: str, where: str) -> np.ndarray:
-    if (not isinstance(value, (list, tuple)) or len(value) != n
-            or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
-                       and math.isfinite(v) for v in value)):
-        raise InputError(f"{where}: '{key}' must be a list of {n} numbers, got {value!r}")
-    return np.asarray(value, dtype=float)
+    return number(value, key, where, lo=0.0, lo_open=positive)
 
 
 def _driver(section: dict, key: str, choices: tuple[str, ...], where: str) -> str:
@@ -234,23 +210,6 @@ def _driver(section: dict, key: str, choices: tuple[str, ...], where: str) -> st
         raise InputError(f"{where}: '{key}.driver' must be one of {', '.join(choices)}, "
                          f"got {driver!r}")
     return driver
-
-
-def limits_from_dict(value, where: str, key: str = "robot.limits") -> MotionLimits:
-    """:class:`MotionLimits` from ``{workspace_min, workspace_max, max_speed, ...}``."""
-    d = _mapping(value, key, where, LIMIT_KEYS)
-    kwargs = {}
-    for name in LIMIT_KEYS:
-        if name.startswith("workspace"):
-            if name not in d:
-                raise InputError(f"{where}: missing key '{key}.{name}' (3 numbers, m, base frame)")
-            kwargs[name] = _vector(d[name], 3, f"{key}.{name}", where)
-        elif name in d:
-            kwargs[name] = _number(d[name], f"{key}.{name}", where)
-    try:
-        return MotionLimits(**kwargs)
-    except InputError as exc:
-        raise InputError(f"{where}: {key}: {exc}") from None
 
 
 def _robot(value, where: str) -> RobotConfig:

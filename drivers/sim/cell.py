@@ -31,12 +31,15 @@ Faults for tests and demos: ``robot.sim.fault`` (``protective_stop``, ``program_
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from drivers.protocols import MotionLimits
+from drivers.config_values import choice as _choice
+from drivers.config_values import limits_from_dict
+from drivers.config_values import mapping as _mapping
+from drivers.config_values import number as _number
+from drivers.config_values import vector as _vector
 from drivers.sim.arm import ARM_FAULTS, SimArm, SimArmSettings
 from drivers.sim.camera import CAMERA_FAULTS, SimCamera, SimCameraSettings
 from solver.board import BoardSpec, board_from_dict
@@ -54,9 +57,6 @@ _ARM_KEYS = ("initial_pose", "tcp_offset", "shoulder", "reach_min", "reach_max",
 _CAMERA_KEYS = ("width", "height", "fps", "buffers", "latency_s", "blur_sigma_px", "noise_std",
                 "exposure", "light_gradient", "background", "supersample", "stale_buffers",
                 "fault")
-_LIMIT_KEYS = ("workspace_min", "workspace_max", "max_speed", "max_acceleration",
-               "max_joint_speed", "max_joint_acceleration")
-
 
 @dataclass(frozen=True)
 class SimCellTruth:
@@ -154,47 +154,6 @@ def build_sim_cell(settings: SimCellSettings, rng_seed: int | None = 0
 
 
 # ---- parsing -------------------------------------------------------------------------------
-def _mapping(value, key: str, where: str, allowed: tuple[str, ...] | None = None) -> dict:
-    if not isinstance(value, dict):
-        what = f"'{key}'" if key else "the cell config"
-        raise InputError(f"{where}: {what} must be a mapping, got {type(value).__name__}")
-    if allowed is not None:
-        for name in value:
-            if name not in allowed:
-                raise InputError(f"{where}: unknown key '{key}.{name}' (expected one of: "
-                                 f"{', '.join(allowed)})")
-    return value
-
-
-def _number(value, key: str, where: str, *, lo: float | None = None, lo_open: bool = False,
-            hi: float | None = None) -> float:
-    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-    if ok and lo is not None:
-        ok = value > lo if lo_open else value >= lo
-    if ok and hi is not None:
-        ok = value <= hi
-    if not ok:
-        rng = "" if lo is None else f" {'>' if lo_open else '>='} {lo:g}"
-        rng += "" if hi is None else f" and <= {hi:g}"
-        raise InputError(f"{where}: '{key}' must be a number{rng}, got {value!r}")
-    return float(value)
-
-
-def _choice(value, choices: tuple[str, ...], key: str, where: str) -> str:
-    value = "none" if value is None else value
-    if value not in choices:
-        raise InputError(f"{where}: '{key}' must be one of {', '.join(choices)}, got {value!r}")
-    return value
-
-
-def _vector(value, n: int, key: str, where: str) -> np.ndarray:
-    if (not isinstance(value, (list, tuple)) or len(value) != n
-            or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
-                       and math.isfinite(v) for v in value)):
-        raise InputError(f"{where}: '{key}' must be a list of {n} numbers, got {value!r}")
-    return np.asarray(value, dtype=float)
-
-
 def _transform(value, key: str, where: str) -> np.ndarray:
     """``{translation: [3] m, rotation_vector: [3] rad}``, ``{matrix: 4x4}`` or a 4x4 list."""
     if isinstance(value, dict) and "matrix" in value:
@@ -243,28 +202,12 @@ def _truth(value, setup: str, board: BoardSpec, where: str) -> SimCellTruth:
                         **transforms)
 
 
-def _limits(value, where: str) -> MotionLimits:
-    d = _mapping(value, "robot.limits", where, _LIMIT_KEYS)
-    kwargs = {}
-    for key in _LIMIT_KEYS:
-        if key.startswith("workspace"):
-            if key not in d:
-                raise InputError(f"{where}: missing key 'robot.limits.{key}' (3 numbers, m)")
-            kwargs[key] = _vector(d[key], 3, f"robot.limits.{key}", where)
-        elif key in d:
-            kwargs[key] = _number(d[key], f"robot.limits.{key}", where, lo=0.0, lo_open=True)
-    try:
-        return MotionLimits(**kwargs)
-    except InputError as exc:
-        raise InputError(f"{where}: robot.limits: {exc}") from None
-
-
 def _arm(robot: dict, where: str) -> SimArmSettings:
     sim = _mapping(robot.get("sim", {}), "robot.sim", where, _ARM_KEYS)
     if "start_pose" not in robot:
         raise InputError(f"{where}: missing key 'robot.start_pose' (UR pose [x, y, z, rx, ry, rz])")
     start = T_from_ur_pose(_vector(robot["start_pose"], 6, "robot.start_pose", where))
-    kwargs: dict = {"limits": _limits(robot.get("limits"), where)}
+    kwargs: dict = {"limits": limits_from_dict(robot.get("limits"), where)}
     initial = sim.get("initial_pose")
     kwargs["start_pose"] = start if initial is None else T_from_ur_pose(
         _vector(initial, 6, "robot.sim.initial_pose", where))

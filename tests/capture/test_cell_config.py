@@ -122,7 +122,7 @@ def test_bad_cell_config_names_the_key(key, value, fragment):
 
 
 BAD_SIM = [
-    ("robot.sim.time_scale", 0, "'robot.sim.time_scale' must be a number > 0"),
+    ("robot.sim.time_scale", 0, "'robot.sim.time_scale' must be a positive number"),
     ("robot.sim.fault", "meteor", "'robot.sim.fault' must be one of none, protective_stop"),
     ("robot.sim.warp", 1, "unknown key 'robot.sim.warp'"),
     ("robot.sim.tcp_offset", [0, 0, 0.05], "'robot.sim.tcp_offset' must be a list of 6"),
@@ -130,13 +130,13 @@ BAD_SIM = [
     ("robot.sim.reach_min", 0.9, "reach_min < reach_max"),
     ("camera.sim.width", 1920, "'camera.sim.width' is 1920 but the true intrinsics"),
     ("camera.sim.buffers", 2.5, "'camera.sim.buffers' must be an integer"),
-    ("camera.sim.fps", -30, "'camera.sim.fps' must be a number > 0"),
+    ("camera.sim.fps", -30, "'camera.sim.fps' must be a positive number"),
     ("camera.sim.stale_buffers", "yes", "'camera.sim.stale_buffers' must be true or false"),
     ("camera.sim.fault", "smoke", "'camera.sim.fault' must be one of none, unplugged, dropped"),
     ("truth.intrinsics", _DELETE, "missing key 'truth.intrinsics'"),
     ("truth.intrinsics.image_width", -5, "truth.intrinsics.*image_width"),
     ("truth.square_size", _DELETE, "missing key 'truth.square_size'"),
-    ("truth.square_size", 0, "'truth.square_size' must be a number > 0"),
+    ("truth.square_size", 0, "'truth.square_size' must be a positive number"),
     ("truth.T_base_camera", {"translation": [1, 2, 3]}, "'truth.T_base_camera' needs"),
     ("truth.T_base_camera", [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 2, 0], [0, 0, 0, 1]],
      "truth.T_base_camera.*not orthonormal"),

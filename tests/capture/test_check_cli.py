@@ -76,7 +76,7 @@ def test_protective_stop_lists_every_reason_on_one_line(tmp_path):
 
 @pytest.mark.parametrize("changes, fragment", [
     ({"robot.limits.max_speed": "fast"}, "'robot.limits.max_speed' must be a positive number"),
-    ({"robot.sim.time_scale": -1}, "'robot.sim.time_scale' must be a number > 0"),
+    ({"robot.sim.time_scale": -1}, "'robot.sim.time_scale' must be a positive number"),
     ({"camera.sim.width": 640}, "'camera.sim.width' is 640"),
 ])
 def test_bad_config_exits_2_with_one_line(tmp_path, changes, fragment):
