@@ -136,7 +136,7 @@ BAD_SIM = [
     ("truth.intrinsics", _DELETE, "missing key 'truth.intrinsics'"),
     ("truth.intrinsics.image_width", -5, "truth.intrinsics.*image_width"),
     ("truth.square_size", _DELETE, "missing key 'truth.square_size'"),
-    ("truth.square_size", 0, "'truth.square_size' must be a positive number"),
+    ("truth.square_size", 0, "'truth.square_size' must be a number > 0 and <= 1"),
     ("truth.T_base_camera", {"translation": [1, 2, 3]}, "'truth.T_base_camera' needs"),
     ("truth.T_base_camera", [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 2, 0], [0, 0, 0, 1]],
      "truth.T_base_camera.*not orthonormal"),
