@@ -226,14 +226,24 @@ def validation_info(cal: Calibration, model: CalibrationModel, path: Path) -> Va
     return ValidationInfo(path, report, frames, missing)
 
 
-def _write_png(folder: Path, name: str, image: np.ndarray) -> str:
-    write_atomic(folder / name, encode_png(image))
-    return name
+class _PngWriter:
+    """Writes PNGs into ``folder`` and remembers each one's (width, height) px by file name."""
+
+    def __init__(self, folder: Path):
+        self.folder, self.sizes = folder, {}
+
+    def __call__(self, name: str, image: np.ndarray) -> str:
+        write_atomic(self.folder / name, encode_png(image))
+        (self.folder / name).chmod(0o644)  # readable by a web server, like index.html
+        self.sizes[name] = (int(image.shape[1]), int(image.shape[0]))
+        return name
 
 
 def write_figures(data: ReportData, out_dir: Path) -> dict:
-    """Write every PNG; returns {figure key: file name} (overlays under ``overlay:<id>``)."""
-    out: dict = {}
+    """Write every PNG; returns {figure key: file name} (overlays under ``overlay:<id>``) and,
+    under ``"sizes"``, {file name: (width, height) px}."""
+    png = _PngWriter(out_dir)
+    out: dict = {"sizes": png.sizes}
     frames = data.frames
     used = [f for f in frames if f.status == "used" and f.solve_px is not None]
     res = [(f.solve_px - f.detected_px)[~f.rejected_mask] for f in used]
@@ -247,21 +257,23 @@ def write_figures(data: ReportData, out_dir: Path) -> dict:
         [figs.STATUS_COLOURS.get(f.status, figs.INK) for f in frames],
         title="per-frame RMS reprojection error", ylabel="RMS px",
         markers=[([f.held_out_px for f in frames], (30, 30, 30), "held out")],
-        hlines=[(float(total_rms), (0, 0, 200), "overall RMS")] if total_rms else [],
+        hlines=[(float(total_rms), (0, 0, 200), "")] if total_rms else [],
         legend_items=[(figs.STATUS_COLOURS["used"], "used (RMS in the solve)"),
                       (figs.STATUS_COLOURS["rejected"], "rejected (from the reported pose)"),
-                      ((30, 30, 30), "dot: held-out RMS (cross-validation)")])
-    out["residual_bars"] = _write_png(out_dir, "residual_bars.png", bars)
-    out["residual_scatter"] = _write_png(out_dir, "residual_scatter.png",
+                      ((30, 30, 30), "dot: held-out RMS (cross-validation)")]
+        + ([((0, 0, 200), f"dashed: overall RMS {float(total_rms):.4f} px")] if total_rms
+           else []))
+    out["residual_bars"] = png("residual_bars.png", bars)
+    out["residual_scatter"] = png("residual_scatter.png",
                                          figs.residual_scatter(d_all))
     field_img, _ = figs.residual_field(data.image_size, np.concatenate(pts) if pts else d_all,
                                        d_all)
-    out["residual_field"] = _write_png(out_dir, "residual_field.png", field_img)
+    out["residual_field"] = png("residual_field.png", field_img)
     cover, data.coverage = figs.coverage_map(
         data.image_size, [f.detected_px for f in frames if len(f.detected_px)])
-    out["coverage"] = _write_png(out_dir, "coverage.png", cover)
-    _pose_figures(data, out_dir, out)
-    _overlays(data, frames, out_dir, out, "overlay")
+    out["coverage"] = png("coverage.png", cover)
+    _pose_figures(data, png, out)
+    _overlays(data, frames, png, out, "overlay")
     if data.validation is not None and data.validation.report is not None:
         rep = data.validation.report
         vbars = figs.bar_chart(
@@ -272,12 +284,12 @@ def write_figures(data: ReportData, out_dir: Path) -> dict:
             hlines=[(rep.thresholds[k], c, f"limit {k}") for k, c in
                     (("rms_mm", (0, 0, 200)), ("p95_mm", (0, 120, 230))) if k in rep.thresholds],
             legend_items=[(figs.STATUS_COLOURS["used"], "RMS mm"), ((30, 30, 30), "dot: max mm")])
-        out["validation_bars"] = _write_png(out_dir, "validation_bars.png", vbars)
-        _overlays(data, data.validation.frames, out_dir, out, "validation")
+        out["validation_bars"] = png("validation_bars.png", vbars)
+        _overlays(data, data.validation.frames, png, out, "validation")
     return out
 
 
-def _pose_figures(data: ReportData, out_dir: Path, out: dict) -> None:
+def _pose_figures(data: ReportData, png: _PngWriter, out: dict) -> None:
     X, Y, eye_to_hand = data.model.X, data.model.Y, data.model.setup == "eye-to-hand"
     frames = data.frames
     tcp = [f.T_base_tcp for f in frames]
@@ -285,10 +297,10 @@ def _pose_figures(data: ReportData, out_dir: Path, out: dict) -> None:
     cams = [X] if eye_to_hand else [T @ X for T in tcp]
     views = poses.pose_views([f.frame_id for f in frames], [f.status for f in frames], tcp,
                              board_poses, cams)
-    out["poses"] = _write_png(out_dir, "poses.png", views)
+    out["poses"] = png("poses.png", views)
     tilt = poses.tilt_scatter([f.frame_id for f in frames], [f.status for f in frames],
                               [f.tilt_deg[:2] for f in frames])
-    out["tilts"] = _write_png(out_dir, "tilts.png", tilt)
+    out["tilts"] = png("tilts.png", tilt)
     used = [k for k, f in enumerate(frames) if f.status == "used"] or list(range(len(frames)))
     picks = sorted({used[int(round(i))] for i in np.linspace(0, len(used) - 1, N_SKETCHES)})
     cols, rows = data.session.header.board.inner_corners
@@ -299,16 +311,14 @@ def _pose_figures(data: ReportData, out_dir: Path, out: dict) -> None:
         T_board = f.T_base_tcp @ Y if eye_to_hand else Y
         img = poses.scene_sketch(T_cam, f.T_base_tcp, T_board, size, data.model.intrinsics,
                                  title=f"frame {f.frame_id}: frames in the base frame")
-        out[f"sketch:{f.frame_id}"] = _write_png(out_dir, f"sketch_{f.frame_id}.png", img)
+        out[f"sketch:{f.frame_id}"] = png(f"sketch_{f.frame_id}.png", img)
 
 
-def _overlays(data: ReportData, frames: list[FrameInfo], out_dir: Path, out: dict,
+def _overlays(data: ReportData, frames: list[FrameInfo], png: _PngWriter, out: dict,
               prefix: str) -> None:
-    width = data.image_size[0]
-    f_scale = min(1.0, 960 / max(width, 1))
     d = [f.predicted_px[: len(f.detected_px)] - f.detected_px for f in frames
-         if len(f.detected_px)]
-    mag = figs.magnification(np.concatenate(d) if d else np.zeros((0, 2)), 12 / f_scale)
+         if len(f.detected_px) and f.status in ("used", "validation")]
+    mag = figs.magnification(np.concatenate(d) if d else np.zeros((0, 2)), 15.0)
     s = data.model.square_size
     axis_pts = np.array([[0, 0, 0], [3 * s, 0, 0], [0, 3 * s, 0], [0, 0, 3 * s]], float)
     from solver.camera_model import project_board
@@ -320,10 +330,12 @@ def _overlays(data: ReportData, frames: list[FrameInfo], out_dir: Path, out: dic
                                 data.model.intrinsics)
         rms = f"RMS {f.rms_reported_px:.3f} px from the reported pose" \
             if f.rms_reported_px is not None else f"board not found: {f.reason}"
+        own = figs.magnification(f.predicted_px[: len(f.detected_px)] - f.detected_px, 40.0)
         img = figs.overlay(session.read_image(records[f.frame_id]), f.detected_px,
                            f.predicted_px, rejected=f.rejected_mask, axes_px=axes_px,
-                           label=f"{f.frame_id} ({f.status}): {rms}", magnify=mag)
-        out[f"{prefix}:{f.frame_id}"] = _write_png(out_dir, f"{prefix}_{f.frame_id}.png", img)
+                           label=f"{f.frame_id} ({f.status}): {rms}",
+                           magnify=max(1.0, min(mag, own)))
+        out[f"{prefix}:{f.frame_id}"] = png(f"{prefix}_{f.frame_id}.png", img)
     out[f"{prefix}:magnification"] = mag
 
 
@@ -343,4 +355,5 @@ def write_report(session_dir: Path, calibration_path: Path | None = None,
     figures = write_figures(data, folder)
     index = folder / "index.html"
     write_text_atomic(index, render(data, figures))
+    index.chmod(0o644)
     return index

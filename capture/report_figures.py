@@ -34,6 +34,15 @@ def text(img, s: str, org, scale: float = 0.45, colour=INK, thickness: int = 1,
                 cv2.LINE_AA)
 
 
+def fit_text(s: str, max_width_px: int, scale: float = 0.45) -> str:
+    """``s``, cut with "..." so that it is at most ``max_width_px`` wide at ``scale``."""
+    if cv2.getTextSize(s, FONT, scale, 1)[0][0] <= max_width_px:
+        return s
+    while s and cv2.getTextSize(s + "...", FONT, scale, 1)[0][0] > max_width_px:
+        s = s[:-1]
+    return s + "..."
+
+
 def vertical_text(img, s: str, centre, scale: float = 0.45, colour=INK) -> None:
     """Draw ``s`` rotated 90 degrees counter-clockwise, centred at ``centre`` (x, y) px."""
     (w, h), base = cv2.getTextSize(s, FONT, scale, 1)
@@ -139,13 +148,18 @@ def legend(img, items, org, scale: float = 0.42) -> None:
 def bar_chart(labels, values, colours, *, title: str, ylabel: str, markers=(), hlines=(),
               legend_items=(), width: int = 1000, height: int = 440) -> np.ndarray:
     """Vertical bars (``values``; NaN: no bar, an "n/a" mark) with optional point ``markers``
-    ``[(values, colour, name)]`` and horizontal ``hlines`` ``[(value, colour, name)]``."""
+    ``[(values, colour, name)]`` and horizontal ``hlines`` ``[(value, colour, name)]``.
+
+    Values more than 10 times the median stop at the top of the axis, marked with their value,
+    so that one outlier does not flatten every other bar."""
     img = canvas(width, height)
     vals = np.asarray(values, float)
     tops = [v for v in vals if np.isfinite(v)] + [m for vs, _, _ in markers for m in vs
                                                    if m is not None and np.isfinite(m)]
-    tops += [v for v, _, _ in hlines]
-    top = max(tops) * 1.12 if tops and max(tops) > 0 else 1.0
+    median = float(np.median(tops)) if tops else 0.0
+    kept = [v for v in tops if median <= 0 or v <= 10 * median]
+    kept += [v for v, _, _ in hlines]
+    top = max(kept) * 1.15 if kept and max(kept) > 0 else 1.0
     n = max(len(vals), 1)
     ax = Axes(img, (80, 50, width - 20, height - 95), (0, n), (0, top))
     ax.frame(title, "", ylabel, xticks=False)
@@ -153,8 +167,11 @@ def bar_chart(labels, values, colours, *, title: str, ylabel: str, markers=(), h
     every = max(1, int(math.ceil(14 / slot)))
     for i, (label, v, colour) in enumerate(zip(labels, vals, colours)):
         if np.isfinite(v):
-            (u0, v0), (u1, v1) = ax.pt(i + 0.15, v), ax.pt(i + 0.85, 0)
+            (u0, v0), (u1, v1) = ax.pt(i + 0.15, min(v, top)), ax.pt(i + 0.85, 0)
             cv2.rectangle(img, (u0, v0), (u1, v1), colour, -1)
+            if v > top:  # clipped: a notch and the value
+                cv2.line(img, (u0, v0 + 8), (u1, v0 + 4), WHITE, 2)
+                text(img, f"{v:.3g}", ((u0 + u1) / 2, v0 + 22), 0.4, WHITE, align="center")
         else:
             text(img, "n/a", ax.pt(i + 0.5, top * 0.03), 0.33, (120, 120, 120), align="center")
         if i % every == 0:
@@ -163,17 +180,19 @@ def bar_chart(labels, values, colours, *, title: str, ylabel: str, markers=(), h
     for vs, colour, _ in markers:
         for i, m in enumerate(vs):
             if m is not None and np.isfinite(m):
-                cv2.circle(img, ax.pt(i + 0.5, m), 4, colour, -1, cv2.LINE_AA)
+                cv2.circle(img, ax.pt(i + 0.5, min(m, top)), 4, colour, -1, cv2.LINE_AA)
     for value, colour, name in hlines:
         v = ax.pt(0, value)[1]
         for u in range(ax.box[0], ax.box[2], 12):
             cv2.line(img, (u, v), (min(u + 7, ax.box[2]), v), colour, 2)
-        text(img, f"{name} {value:.3g}", (ax.box[2] - 4, v - 5), 0.4, colour, align="right")
+        if name:
+            text(img, f"{name} {value:.3g}", (ax.box[2] - 4, v - 5), 0.4, colour,
+                 align="right")
     legend(img, list(legend_items), (ax.box[0], height - 12))
     return img
 
 
-def residual_scatter(d_px: np.ndarray, *, width: int = 520, height: int = 520) -> np.ndarray:
+def residual_scatter(d_px: np.ndarray, *, width: int = 500, height: int = 500) -> np.ndarray:
     """Scatter of (N, 2) corner residual vectors (predicted - detected, px), RMS circle."""
     img = canvas(width, height)
     d = np.asarray(d_px, float).reshape(-1, 2)
@@ -196,12 +215,12 @@ def residual_scatter(d_px: np.ndarray, *, width: int = 520, height: int = 520) -
     return img
 
 
-def residual_field(size, points_px, d_px, *, width: int = 760) -> tuple[np.ndarray, float]:
+def residual_field(size, points_px, d_px, *, width: int = 640) -> tuple[np.ndarray, float]:
     """Residual vectors (N, 2 px) drawn magnified at their image positions (N, 2 px) over an
     image of ``size`` (w, h). Returns the figure and the magnification used."""
     w, h = size
     scale = (width - 110) / w
-    img = canvas(width, int(h * scale) + 110)
+    img = canvas(width, int(h * scale) + 125)
     ax = Axes(img, (80, 45, 80 + int(w * scale), 45 + int(h * scale)), (0, w), (0, h),
               flip_y=True)
     ax.frame("residual vectors over the image", "u px", "v px")
@@ -243,7 +262,7 @@ def coverage_map(size, corner_sets, *, cell_px: int = 40, width: int = 760
         j = np.clip((p[:, 1] + 0.5) // cell_px, 0, ny - 1).astype(int)
         np.add.at(counts, (j, i), 1)
     scale = (width - 190) / w
-    img = canvas(width, int(h * scale) + 110)
+    img = canvas(width, int(h * scale) + 120)
     box = (80, 45, 80 + int(w * scale), 45 + int(h * scale))
     top = max(counts.max(), 1.0)
     norm = (np.sqrt(counts / top) * 255).astype(np.uint8)
@@ -265,9 +284,9 @@ def coverage_map(size, corner_sets, *, cell_px: int = 40, width: int = 760
         colour = cv2.applyColorMap(np.uint8([[level]]), cv2.COLORMAP_VIRIDIS)[0, 0]
         cv2.line(img, (bx, box[1] + k), (bx + 16, box[1] + k), tuple(int(c) for c in colour), 1)
     cv2.rectangle(img, (bx, box[1]), (bx + 16, box[3]), INK, 1)
-    for frac in (0.0, 0.25, 0.5, 1.0):
-        v = box[3] - np.sqrt(frac) * (box[3] - box[1])
-        text(img, f"{frac * top:.0f}", (bx + 22, v), 0.4, valign="middle")
+    for count in sorted({0, *np.round(top * np.array([0.1, 0.25, 0.5, 1.0]))}):
+        v = box[3] - np.sqrt(count / top) * (box[3] - box[1])
+        text(img, f"{count:.0f}", (bx + 22, v), 0.4, valign="middle")
     text(img, "corners", (bx - 4, box[1] - 10), 0.4)
     covered = float(np.mean(counts > 0))
     text(img, f"{covered * 100:.0f} % of cells hold a corner; outlines: each frame's board",
@@ -275,45 +294,98 @@ def coverage_map(size, corner_sets, *, cell_px: int = 40, width: int = 760
     return img, covered
 
 
+def _crop_box(points: np.ndarray, size, aspect: float) -> tuple[int, int, int, int]:
+    """A crop (x0, y0, x1, y1) of an image of ``size`` (w, h) around ``points`` (N, 2) px with a
+    margin, widened to ``aspect`` (w / h) and kept inside the image."""
+    w, h = size
+    p = points[np.all(np.isfinite(points), axis=1)] if len(points) else points
+    p = p[(p[:, 0] > -w) & (p[:, 0] < 2 * w) & (p[:, 1] > -h) & (p[:, 1] < 2 * h)] \
+        if len(p) else p
+    if len(p) < 2:
+        return 0, 0, w, h
+    lo, hi = np.clip(p.min(axis=0), 0, [w, h]), np.clip(p.max(axis=0), 0, [w, h])
+    pad = 0.18 * float(max(hi - lo)) + 24
+    cw, ch = hi[0] - lo[0] + 2 * pad, hi[1] - lo[1] + 2 * pad
+    cw, ch = max(cw, ch * aspect), max(ch, cw / aspect)
+    cw, ch = min(cw, w), min(ch, h)
+    cx, cy = (lo + hi) / 2
+    x0 = int(np.clip(cx - cw / 2, 0, w - cw))
+    y0 = int(np.clip(cy - ch / 2, 0, h - ch))
+    return x0, y0, int(min(w, x0 + cw)), int(min(h, y0 + ch))
+
+
 def overlay(image: np.ndarray, detected_px, predicted_px, *, rejected=None, axes_px=None,
-            label: str = "", magnify: float = 1.0, max_width: int = 960) -> np.ndarray:
-    """A frame with detected corners (green circles), predicted ones (magenta crosses),
-    corners the solve rejected (orange), magnified residual arrows (yellow) and the predicted
-    board axes ``axes_px`` ((4, 2) px: origin, x, y, z ends). Scaled to ``max_width``."""
-    img = image if image.ndim == 3 else cv2.cvtColor(image, cv2.COLOR_GRAY2BGR)
-    f = min(1.0, max_width / img.shape[1])
-    img = cv2.resize(img, None, fx=f, fy=f, interpolation=cv2.INTER_AREA) if f < 1 else img.copy()
-    img = (img.astype(np.float32) * 0.8).astype(np.uint8)  # dim so the marks stand out
-
-    def q(p):  # sub-pixel drawing with shift=4
-        return tuple(int(round(c * f * 16 + (f * 8 - 8))) for c in p)
-
+            label: str = "", magnify: float = 1.0, width: int = 800, height: int = 560
+            ) -> np.ndarray:
+    """A frame cropped to the board: detected corners (green circles), predicted ones (magenta
+    crosses), corners the solve rejected (orange), residual arrows ``magnify`` times their length
+    in image pixels (yellow), the predicted board axes ``axes_px`` ((4, 2) px: origin, x, y, z
+    ends), and an inset of the whole frame with the crop marked. Inputs are in image px."""
+    src = image if image.ndim == 3 else cv2.cvtColor(image, cv2.COLOR_GRAY2BGR)
+    H, W = src.shape[:2]
     det = np.asarray(detected_px, float).reshape(-1, 2)
-    pred = np.asarray(predicted_px, float).reshape(-1, 2) if predicted_px is not None else None
+    pred = np.asarray(predicted_px, float).reshape(-1, 2) if predicted_px is not None else \
+        np.zeros((0, 2))
+    axes = np.asarray(axes_px, float).reshape(-1, 2) if axes_px is not None else np.zeros((0, 2))
+    top, bottom = 34, 30
+    x0, y0, x1, y1 = _crop_box(np.concatenate([det, pred, axes]), (W, H),
+                               width / (height - top - bottom))
+    f = min(width / (x1 - x0), (height - top - bottom) / (y1 - y0), 2.5)
+    region = cv2.resize(src[y0:y1, x0:x1], None, fx=f, fy=f,
+                        interpolation=cv2.INTER_AREA if f < 1 else cv2.INTER_LINEAR)
+    region = (region.astype(np.float32) * 0.8).astype(np.uint8)  # dim so the marks stand out
+    img = np.full((height, width, 3), 45, np.uint8)
+    rh, rw = min(region.shape[0], height - top - bottom), min(region.shape[1], width)
+    ox, oy = (width - rw) // 2, top + (height - top - bottom - rh) // 2
+    img[oy:oy + rh, ox:ox + rw] = region[:rh, :rw]
+
+    def q(p):  # image px -> canvas px * 16 (sub-pixel drawing, shift=4)
+        return (int(round(((p[0] - x0 + 0.5) * f - 0.5 + ox) * 16)),
+                int(round(((p[1] - y0 + 0.5) * f - 0.5 + oy) * 16)))
+
     bad = np.zeros(len(det), bool) if rejected is None else np.asarray(rejected, bool)
     for k, p in enumerate(det):
-        cv2.circle(img, q(p), 5 * 16, REJECTED if bad[k] else DETECTED, 1, cv2.LINE_AA, 4)
-    if pred is not None:
-        for k, p in enumerate(pred):
-            if not np.all(np.isfinite(p)):
-                continue
-            c = q(p)
-            cv2.drawMarker(img, (c[0] >> 4, c[1] >> 4), PREDICTED, cv2.MARKER_CROSS, 7, 1)
-            if k < len(det):
-                tip = det[k] + (p - det[k]) * magnify
-                cv2.line(img, q(det[k]), q(tip), ARROW, 1, cv2.LINE_AA, 4)
-    if axes_px is not None and np.all(np.isfinite(axes_px)):
-        o = q(axes_px[0])
-        for end, colour, name in zip(axes_px[1:], AXIS_COLOURS, "xyz"):
+        cv2.circle(img, q(p), 6 * 16, REJECTED if bad[k] else DETECTED, 1, cv2.LINE_AA, 4)
+    crosses = []
+    for k, p in enumerate(pred):
+        if not np.all(np.isfinite(p)) or np.abs(p).max() > 4 * max(W, H):
+            continue
+        c = q(p)
+        crosses.append(((c[0] + 8) >> 4, (c[1] + 8) >> 4))
+        if k < len(det):
+            cv2.line(img, q(det[k]), q(det[k] + (p - det[k]) * magnify), ARROW, 2, cv2.LINE_AA, 4)
+    for c in crosses:  # on top of the arrows
+        cv2.drawMarker(img, c, PREDICTED, cv2.MARKER_CROSS, 9, 1)
+    if len(axes) == 4 and np.all(np.isfinite(axes)) and np.abs(axes).max() < 4 * max(W, H):
+        o = q(axes[0])
+        for end, colour, name in zip(axes[1:], AXIS_COLOURS, "xyz"):
             cv2.arrowedLine(img, o, q(end), colour, 2, cv2.LINE_AA, 4, 0.12)
-            text(img, name, ((end[0] * f) + 4, (end[1] * f) - 4), 0.55, colour, 2)
-    cv2.rectangle(img, (0, 0), (img.shape[1], 28), (30, 30, 30), -1)
-    text(img, label, (8, 19), 0.5, WHITE)
-    cv2.rectangle(img, (0, img.shape[0] - 24), (img.shape[1], img.shape[0]), (30, 30, 30), -1)
-    x, y = 8, img.shape[0] - 8
+            org = (q(end)[0] / 16 + 6, q(end)[1] / 16 - 6)
+            text(img, name, org, 0.65, (0, 0, 0), 4)
+            text(img, name, org, 0.65, tuple(min(255, c + 60) for c in colour), 2)
+    if (x1 - x0) * (y1 - y0) < 0.8 * W * H:  # inset: the whole frame, the crop in yellow
+        g = 200 / W
+        inset = (cv2.resize(src, None, fx=g, fy=g, interpolation=cv2.INTER_AREA) * 0.8
+                 ).astype(np.uint8)
+        ih, iw = inset.shape[:2]
+        cv2.rectangle(inset, (int(x0 * g), int(y0 * g)), (int(x1 * g) - 1, int(y1 * g) - 1),
+                      ARROW, 1)
+        marks = np.array([q(p) for p in det if np.all(np.isfinite(p))], float).reshape(-1, 2) / 16
+        low = height - bottom - ih - 8
+        spots = [(width - iw - 8, top + 8), (8, top + 8), (width - iw - 8, low), (8, low)]
+        ix, iy = min(spots, key=lambda s: int(np.sum(  # the corner covering fewest corners
+            (marks[:, 0] > s[0] - 10) & (marks[:, 0] < s[0] + iw + 10)
+            & (marks[:, 1] > s[1] - 10) & (marks[:, 1] < s[1] + ih + 10))))
+        img[iy:iy + ih, ix:ix + iw] = inset
+        cv2.rectangle(img, (ix - 1, iy - 1), (ix + iw, iy + ih), WHITE, 1)
+    cv2.rectangle(img, (0, 0), (width, top), (25, 25, 25), -1)
+    text(img, fit_text(label, width - 20, 0.58), (10, 23), 0.58, WHITE)
+    cv2.rectangle(img, (0, height - bottom), (width, height), (25, 25, 25), -1)
+    x, y = 10, height - 10
     for colour, name in ((DETECTED, "detected"), (PREDICTED, "predicted"),
-                         (REJECTED, "rejected by solve"), (ARROW, f"residual x{magnify:g}")):
-        cv2.rectangle(img, (x, y - 10), (x + 12, y + 1), colour, -1)
-        text(img, name, (x + 17, y), 0.42, WHITE)
-        x += 40 + cv2.getTextSize(name, FONT, 0.42, 1)[0][0]
+                         (REJECTED, "rejected by the solve"),
+                         (ARROW, f"residual x{magnify:g}")):
+        cv2.rectangle(img, (x, y - 12), (x + 14, y + 1), colour, -1)
+        text(img, name, (x + 20, y), 0.5, WHITE)
+        x += 44 + cv2.getTextSize(name, FONT, 0.5, 1)[0][0]
     return img

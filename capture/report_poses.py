@@ -112,7 +112,7 @@ def tilt_scatter(frame_ids, status, tilts_deg, *, width: int = 560, height: int 
 
 
 def scene_sketch(T_base_camera, T_base_tcp, T_base_board, board_size_m, intrinsics: Intrinsics,
-                 *, title: str = "", width: int = 480, height: int = 400,
+                 *, title: str = "", width: int = 570, height: int = 440,
                  azimuth_deg: float = -50.0, elevation_deg: float = 25.0) -> np.ndarray:
     """Oblique 3-D sketch (orthographic) of the base, camera, tool and board frames of one
     frame, with the camera's viewing pyramid and its line of sight to the board.
@@ -145,17 +145,25 @@ def scene_sketch(T_base_camera, T_base_tcp, T_base_board, board_size_m, intrinsi
         return ax.pt(float(p @ right), float(p @ up))
 
     cv2_line(img, p2(Tc[:3, 3]), p2(Tb[:3, 3]), (160, 160, 160))
+    cv2.fillPoly(img, [np.array([p2(p) for p in board_pts], np.int32)], (200, 225, 190),
+                 cv2.LINE_AA)
     poly(img, [p2(p) for p in board_pts], BOARD_COLOUR)
     for p in frustum:
         cv2_line(img, p2(Tc[:3, 3]), p2(p), (170, 170, 230))
     poly(img, [p2(p) for p in frustum], (170, 170, 230))
+    labels = []
     for T, name, length in ((np.eye(4), "base", scene), (Tc, "camera", scene),
                             (Tt, "tcp", scene * 0.6), (Tb, "board", scene * 0.6)):
         o = p2(T[:3, 3])
         for k in range(3):
             end = p2(T[:3, 3] + T[:3, k] * length)
             arrow(img, o, end, AXIS_COLOURS[k], 2)
-        text(img, name, (o[0] + 6, o[1] + 16), 0.45)
+        labels.append((name, o))
+    for name, o in labels:  # after the arrows; tcp above-left, the others below-right
+        org, align = ((o[0] - 8, o[1] - 10), "right") if name == "tcp" else \
+            ((o[0] + 8, o[1] + 18), "left")
+        text(img, name, org, 0.45, (255, 255, 255), 4, align=align)
+        text(img, name, org, 0.45, INK, 1, align=align)
     text(img, title, (width / 2, 24), 0.5, align="center")
     text(img, "axes: x red, y green, z blue; orthographic view", (width / 2, height - 10), 0.38,
          (90, 90, 90), align="center")
