@@ -41,9 +41,11 @@ REJECTION_ROUNDS = 4     # rounds that may reject frames / corners (each then re
 SIGMA_ROUNDS = 5         # robot sigma re-estimation rounds (estimate_robot_sigma)
 
 
-def _layout(problem, frames, masks, opt: SolveOptions, sigma_px, sig, intr, corrections):
+def _layout(problem, frames, masks, opt: SolveOptions, sigma_px, sig, intr, corrections,
+            refine_intrinsics: bool | None = None):
+    refine = opt.refine_intrinsics if refine_intrinsics is None else refine_intrinsics
     return make_layout(problem, frames, [masks[i] for i in frames], sigma_px=sigma_px,
-                       refine_intrinsics=opt.refine_intrinsics, corrections=corrections,
+                       refine_intrinsics=refine, corrections=corrections,
                        sigma_t=sig[0], sigma_r=sig[1]).with_(intrinsics=intr)
 
 
@@ -151,7 +153,10 @@ def solve(problem: CalibrationProblem, options: SolveOptions | None = None,
     sigma_px = opt.corner_sigma_px or max(guess.corner_sigma_px, 1e-3)
     sig = (opt.robot_sigma_translation_m, opt.robot_sigma_rotation_rad)
     X, Y, s, intr = guess.X, guess.Y, guess.square_size, problem.intrinsics
-    L = _layout(problem, frames, masks, opt, sigma_px, sig, intr, False)
+    # robust: intrinsics stay fixed until outlier rejection has settled (an outlier pose could
+    # otherwise drag a free camera model anywhere), then are freed for the final rounds
+    free_intr = opt.cost != "robust" and opt.refine_intrinsics
+    L = _layout(problem, frames, masks, opt, sigma_px, sig, intr, False, free_intr)
     gidx = free_indices(L, opt.fix_square_size)
     theta0 = start_vector(L, X, Y, s)
     nfev = iters = 0
@@ -171,8 +176,9 @@ def solve(problem: CalibrationProblem, options: SolveOptions | None = None,
         X, Y, s, intr, _ = _state(L, f.theta)
         delta = {i: np.zeros(6) for i in frames}
         outlier_stats: list = []
-        for rnd in range(REJECTION_ROUNDS + SIGMA_ROUNDS + 1):
-            L = _layout(problem, frames, masks, opt, sigma_px, sig, intr, True)
+        for rnd in range(REJECTION_ROUNDS + SIGMA_ROUNDS + 2):
+            L = _layout(problem, frames, masks, opt, sigma_px, sig, intr, True, free_intr)
+            gidx = free_indices(L, opt.fix_square_size)
             theta0 = start_vector(L, X, Y, s, np.array([delta[i] for i in frames]))
             f = fit(L, theta0, gidx, opt.loss, opt.loss_scale, opt.max_nfev)
             nfev, iters = nfev + f.nfev, iters + f.iterations
@@ -194,6 +200,9 @@ def solve(problem: CalibrationProblem, options: SolveOptions | None = None,
                     rej_frames.append(RejectedFrame(problem.observations[i].frame_id,
                                                     "fewer than 6 corners left after rejection"))
                 check_problem(problem, frames=frames)
+                continue
+            if opt.refine_intrinsics and not free_intr:
+                free_intr = True   # rejection settled: refine the camera model jointly now
                 continue
             if not opt.estimate_robot_sigma or rnd >= REJECTION_ROUNDS + SIGMA_ROUNDS:
                 break
