@@ -76,6 +76,32 @@ def test_summary_names_the_square_size_and_error_bars(solved):
     assert "+- 1 std" in output and "(bootstrap)" in output
 
 
+def test_bad_pose_is_rejected_and_named_while_intrinsics_are_refined(rendered_session, tmp_path):
+    """A frame paired with a pose 20 mm off, intrinsics estimated and refined jointly (default):
+    the frame is rejected with the reason and the camera model is not dragged away by it."""
+    import shutil
+
+    from capture.session import SessionWriter
+
+    copy = tmp_path / "s"
+    shutil.copytree(rendered_session, copy, ignore=shutil.ignore_patterns("cache"))
+    writer = SessionWriter.resume(copy)
+    frame = writer.frames[1]
+    T = frame.T_base_tcp.copy()
+    T[0, 3] += 0.02
+    writer.add_frame((copy / frame.image).read_bytes(), T)
+    out = tmp_path / "cal.yaml"
+    result = runner.invoke(app, ["solve", str(copy), "-o", str(out), "--bootstrap", "0",
+                                 "--folds", "0"])
+    assert result.exit_code == 0, result.output
+    data = yaml.safe_load(out.read_text())
+    assert [r["frame"] for r in data["frames"]["rejected"]] == ["f0015"]
+    reason = data["frames"]["rejected"][0]["reason"]
+    assert 19.0 < float(reason.split("reported tool pose is ")[1].split(" mm")[0]) < 21.0
+    assert "refined jointly" in data["intrinsics_source"]
+    assert data["residuals"]["rms_px"] < 0.1
+
+
 def _poses_about_one_axis(sim_scene, n: int) -> list[np.ndarray]:
     from solver.transforms import T_from_rotvec
 

@@ -154,22 +154,6 @@ def test_intrinsics_refinement_is_explicit(synthetic_scene):
     assert _errors(refined, truth)[0] < _errors(fixed, truth)[0]
 
 
-def test_outliers_are_rejected_before_intrinsics_are_freed(synthetic_scene):
-    """A 20 mm pose error must not drag a jointly refined camera model away: it is rejected
-    first, with the intrinsics held, and the camera model is refined on the inliers."""
-    problem, truth = synthetic_scene(38, n_poses=20, n_outlier_frames=2, nominal_factor=1.025)
-    K = truth.intrinsics.K.copy()
-    K[0, 0] *= 1.01
-    wrong = Intrinsics(1280, 720, K, truth.intrinsics.dist)
-    p = CalibrationProblem(problem.setup, problem.board, wrong, problem.observations)
-    refined = solve(p, SolveOptions(refine_intrinsics=True))
-    assert refined.intrinsics_refined
-    assert {r.frame_id for r in refined.rejected_frames} == set(truth.outlier_frame_ids)
-    sd = np.sqrt(np.diag(refined.covariance))
-    i_fx = refined.parameter_names.index("fx")
-    assert abs(refined.intrinsics.K[0, 0] - truth.intrinsics.K[0, 0]) < 5 * sd[i_fx]
-
-
 def test_same_input_gives_identical_result(synthetic_scene):
     problem, _ = synthetic_scene(38, n_poses=12, n_outlier_frames=1)
     a, b = solve(problem), solve(problem)

@@ -84,7 +84,7 @@ def recipe_struct(types: list[str]) -> struct.Struct:
 def flatten(values: list, types: list[str]) -> list:
     """Flatten vector values so they can be packed with :func:`recipe_struct`."""
     out: list = []
-    for value, type_name in zip(values, types):
+    for value, type_name in zip(values, types, strict=True):
         if type_name.startswith("VECTOR"):
             out.extend(value)
         else:
