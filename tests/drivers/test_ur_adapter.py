@@ -129,6 +129,7 @@ def test_refuses_bad_targets_without_sending_a_move(arm, fake_ur):
         with pytest.raises(SafetyError, match=words):
             arm.move_to(**args)
     assert fake_ur.moves() == []
+    assert set(fake_ur.commands()) == {"getTCPOffset"}  # refused before asking the controller
     assert arm.state().ready
 
 
@@ -138,16 +139,21 @@ def test_refuses_targets_the_controller_rejects(fake_ur_factory):
     try:
         start = arm.read_pose().T_base_tcp
         above_plane = shifted(start, dz=0.3)  # z = 600 mm: in our box, above the safety plane
-        with pytest.raises(SafetyError, match="safety limits"):
-            arm.move_to(above_plane, speed=0.1, acceleration=0.5, deadline_s=5, kind="linear")
         in_column = start.copy()
         in_column[:3, 3] = [0.05, 0.0, 0.3]  # flange inside the unreachable column
+        # what the planner asks: reasons in words, nothing moves
+        assert arm.check_reachable(shifted(start, dx=0.1)) is None
+        assert "workspace box" in arm.check_reachable(shifted(start, dz=0.6))
+        assert "safety limits" in arm.check_reachable(above_plane)
+        assert "inverse kinematics" in arm.check_reachable(in_column)
+        with pytest.raises(SafetyError, match="safety limits"):
+            arm.move_to(above_plane, speed=0.1, acceleration=0.5, deadline_s=5, kind="linear")
         with pytest.raises(SafetyError, match="inverse kinematics"):
             arm.move_to(in_column, speed=0.1, acceleration=0.5, deadline_s=5, kind="joint")
         assert fake.moves() == []
         commands = fake.commands()
-        assert commands.count("isPoseWithinSafetyLimits") == 2
-        assert commands.count("getInverseKinematicsHasSolution") == 1
+        assert commands.count("isPoseWithinSafetyLimits") == 5
+        assert commands.count("getInverseKinematicsHasSolution") == 3
     finally:
         arm.close()
 

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from drivers.protocols import ArmState, MotionLimits
+from drivers.protocols import Arm, ArmState, MotionLimits
+from drivers.ur import URArm
 from drivers.ur_link import translate
 from drivers.ur_safety import (
     check_motion,
@@ -196,3 +197,17 @@ def test_translate_words_ur_rtde_errors():
     err = translate(RuntimeError("getTCPOffset() function did not\nsucceed!"), "read")
     assert type(err) is DeviceError and str(err) == "read failed: getTCPOffset() function did " \
         "not succeed!"
+
+
+def test_check_reachable_before_connecting_checks_the_box_only():
+    arm = URArm(URSettings(host="127.0.0.251", limits=LIMITS))  # nothing listens there
+    assert isinstance(arm, Arm)
+    assert arm.check_reachable(T_from_ur_pose(POSE)) is None
+    assert "outside the workspace box" in arm.check_reachable(
+        translated(T_from_ur_pose(POSE), [0, 0, 0.5]))
+    assert "NaN" in arm.check_reachable(np.full((4, 4), np.nan))
+    assert not arm.state().connected and arm.link_problem() == "not connected"
+    arm.stop()  # never raises for an arm that was never connected
+    arm.close()
+    with pytest.raises(LinkLostError, match="not connected"):
+        arm.read_pose()
