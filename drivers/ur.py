@@ -158,10 +158,20 @@ class URArm:
         return self._sample()
 
     def _refresh_tcp_offset(self) -> None:
+        """Read the active TCP offset; during a stop keep the last value (the control script
+        cannot answer then), so that connecting to, or reading, a stopped arm still works."""
         link = self._link
-        if link.control is not None and link.control.isProgramRunning():
+        if link.control is None or not link.control.isProgramRunning():
+            return
+        try:
             offset = link.command("read the TCP offset", link.control.getTCPOffset)
-            self._tcp_offset = _vector(offset, 6, "the TCP offset")
+        except LinkLostError:
+            raise
+        except DeviceError:
+            if self.state().problems():
+                return  # stopped meanwhile: state() reports why
+            raise
+        self._tcp_offset = _vector(offset, 6, "the TCP offset")
 
     def _sample(self) -> ArmSample:
         r = self._link.receive
