@@ -13,13 +13,8 @@ import typer
 from rich.table import Table
 
 from capture.cli import app, console, handle_errors, warn
+from capture.engine import PlanDeclined
 from solver.errors import ArmcalError, InputError
-
-
-class PlanDeclined(ArmcalError):
-    """The user did not confirm a plan; nothing moved (for that plan)."""
-
-    exit_code = 1
 
 
 class TerminalUI:

@@ -36,21 +36,8 @@ def _detect_file(args: tuple[str, BoardSpec, DetectorSettings]) -> dict:
     path, board, settings = args
     image = cv2.imread(path, cv2.IMREAD_UNCHANGED)
     if image is None:
-        return Detection(False, _empty2(), _empty1(), f"cannot read image {path}", "", 0.0
-                         ).to_dict()
+        return Detection(False, reason=f"cannot read image {path}").to_dict()
     return detect_board(image, board, settings).to_dict()
-
-
-def _empty2():
-    import numpy as np
-
-    return np.zeros((0, 2))
-
-
-def _empty1():
-    import numpy as np
-
-    return np.zeros(0, dtype=np.int64)
 
 
 def default_workers() -> int:

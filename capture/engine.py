@@ -22,6 +22,7 @@ from capture.session_records import FrameRecord
 from drivers.protocols import Arm, Camera
 from solver.detection import Detection
 from solver.errors import (
+    ArmcalError,
     DeviceError,
     LinkLostError,
     ProtectiveStopError,
@@ -69,6 +70,12 @@ class CaptureOutcome:
 
 class SessionAborted(DeviceError):
     """The run ended before its plan: the session is closed and resumable."""
+
+
+class PlanDeclined(ArmcalError):
+    """The user did not confirm a plan; nothing moved for it."""
+
+    exit_code = 1
 
 
 DetectFn = Callable[[np.ndarray], Detection]

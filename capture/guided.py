@@ -19,7 +19,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from capture.adaptive import AdaptiveController, StopTarget
-from capture.engine import CaptureEngine, CaptureOutcome, CaptureSettings, CaptureUI
+from capture.engine import CaptureEngine, CaptureOutcome, CaptureSettings, CaptureUI, PlanDeclined
 from capture.planner import CellEstimate, Plan, PlannedPose, PlanSettings, plan_poses
 from capture.session import SessionWriter
 from capture.yaml_files import load_yaml, save_yaml
@@ -89,6 +89,7 @@ class GuidedSession:
     settings: GuidedSettings = field(default_factory=GuidedSettings)
     detector: DetectorSettings = field(default_factory=DetectorSettings)
     controller: AdaptiveController | None = None
+    detections: dict = field(default_factory=dict)
 
     def detect(self, image: np.ndarray) -> Detection:
         return detect_board(image, self.board, self.detector)
@@ -96,18 +97,14 @@ class GuidedSession:
     def _engine(self) -> CaptureEngine:
         engine = CaptureEngine(self.arm, self.camera, self.writer, self.detect, self.ui,
                                self.settings.capture)
-        self._engine_ref = engine
+        engine.detections = self.detections  # shared: frames detected once, in any run
         return engine
 
     def detection_of(self, frame) -> Detection:
         """Detection of a stored frame (from this run, else detected from the stored image)."""
-        engine = getattr(self, "_engine_ref", None)
-        if engine is not None and frame.id in engine.detections:
-            return engine.detections[frame.id]
-        det = self.detect(self.writer.session.read_image(frame))
-        if engine is not None:
-            engine.detections[frame.id] = det
-        return det
+        if frame.id not in self.detections:
+            self.detections[frame.id] = self.detect(self.writer.session.read_image(frame))
+        return self.detections[frame.id]
 
     def run(self, start_T_base_tcp: np.ndarray, confirm_plan) -> CaptureOutcome:
         """All phases from ``start_T_base_tcp`` (or continuing the saved plan on resume)."""
@@ -117,7 +114,7 @@ class GuidedSession:
                                                    self.settings.explore_angle_deg)),
                            self.settings.plan, start_T_base_tcp)
             if not confirm_plan(explore, "explore"):
-                raise DegenerateDataError("the plan was not confirmed; nothing moved")
+                raise PlanDeclined("the exploration plan was not confirmed; nothing moved")
             save_plan(self.writer, explore, "explore")
             saved = (explore, "explore")
         plan, phase = saved
@@ -156,7 +153,7 @@ class GuidedSession:
                                       for p in candidates.poses)
         plan = Plan(poses, self.settings.plan, explore.start_T_base_tcp)
         if not confirm_plan(plan, "adaptive"):
-            raise DegenerateDataError("the plan was not confirmed; the arm stopped after the "
-                                      "exploration poses (resume to continue)")
+            raise PlanDeclined("the adaptive plan was not confirmed; the arm stopped after the "
+                               "exploration poses (--resume asks again)")
         save_plan(self.writer, plan, "adaptive")
         return plan

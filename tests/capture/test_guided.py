@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from capture.adaptive import StopTarget
+from capture.engine import PlanDeclined
 from capture.guided import GuidedSession, GuidedSettings, load_plan
 from capture.session import SessionHeader, SessionWriter, load_session
 from drivers.sim.cell import SimCellSettings, build_sim_cell
@@ -66,7 +67,7 @@ def test_plan_is_saved_before_moving_and_a_declined_plan_moves_nothing(sim_scene
     arm, camera = _devices(sim_scene)
     start = arm.read_pose().T_base_tcp
     session = _session(sim_scene, tmp_path / "s", arm, camera, StopTarget())
-    with pytest.raises(Exception, match="not confirmed"):
+    with pytest.raises(PlanDeclined, match="not confirmed; nothing moved"):
         session.run(sim_scene.cfg.robot.start_pose, lambda plan, phase: False)
     assert np.allclose(arm.read_pose().T_base_tcp[:3, 3], start[:3, 3], atol=2e-4)
     assert load_session(tmp_path / "s").frames == []

@@ -160,8 +160,8 @@ def test_protective_stop_while_idle_shows_in_the_state():
 def test_dropped_link_raises_within_the_deadline_and_the_controller_finishes_the_move():
     arm = _arm(link_timeout_s=0.2)
     target = _shifted(dx=0.1)
+    t0 = time.monotonic()  # before the timer starts: the drop is at t0 + 0.1 s or later
     threading.Timer(0.1, arm.drop_link).start()
-    t0 = time.monotonic()
     with pytest.raises(LinkLostError, match="link lost during the move"):
         _move(arm, target, deadline_s=2.0)
     assert 0.28 <= time.monotonic() - t0 < 0.8
@@ -178,8 +178,8 @@ def test_dropped_link_raises_within_the_deadline_and_the_controller_finishes_the
 
 def test_dropped_link_raises_at_the_deadline_when_that_is_sooner():
     arm = _arm(link_timeout_s=5.0)
-    threading.Timer(0.05, arm.drop_link).start()
     t0 = time.monotonic()
+    threading.Timer(0.05, arm.drop_link).start()
     with pytest.raises(LinkLostError):
         _move(arm, _shifted(dx=0.1), deadline_s=0.3)
     assert 0.29 <= time.monotonic() - t0 < 0.8
