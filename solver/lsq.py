@@ -185,10 +185,19 @@ class _Direct:
         return Dg if self.rows is None else Dg[self.rows]
 
 
-def free_indices(layout: Layout, fix_square_size: bool) -> np.ndarray:
-    """Indices of the free global parameters in ``theta`` (13 [+ intrinsics], s optional)."""
+K3_OFFSET = 8  # k3's place among the intrinsics parameters: fx fy cx cy k1 k2 p1 p2 k3
+
+
+def free_indices(layout: Layout, fix_square_size: bool, fix_k3: bool = False) -> np.ndarray:
+    """Indices of the free global parameters in ``theta`` (13 [+ intrinsics], s optional;
+    ``fix_k3`` holds the third radial coefficient when intrinsics are refined)."""
     idx = np.arange(N_GLOBAL + layout.n_intr)
-    return idx[idx != 12] if fix_square_size else idx
+    keep = np.ones(idx.size, bool)
+    if fix_square_size:
+        keep[12] = False
+    if fix_k3 and layout.n_intr > K3_OFFSET:
+        keep[N_GLOBAL + K3_OFFSET] = False
+    return idx[keep]
 
 
 def fit(layout: Layout, theta0: np.ndarray, gidx: np.ndarray, loss: str | None = None,

@@ -135,6 +135,9 @@ class SolveOptions:
         fix_square_size: keep ``board.square_size`` instead of solving it.
         refine_intrinsics: also refine fx, fy, cx, cy and the distortion coefficients (can
             overfit with few frames; the result says so).
+        refine_k3: with ``refine_intrinsics``, free k3 too (default: held, as the intrinsics
+            estimate holds it: with tens of views of a board that covers part of the image a
+            free k3 fits noise and extrapolates badly towards the corners).
         robot_sigma_translation_m, robot_sigma_rotation_rad: standard deviation of the reported
             tool pose per axis (robust cost only). Defaults 0.05 mm and 0.01 deg: UR e-series
             ISO 9283 pose repeatability is +-0.03..0.05 mm (about 3 sigma of the distance), plus
@@ -155,6 +158,7 @@ class SolveOptions:
     cost: Cost = "robust"
     fix_square_size: bool = False
     refine_intrinsics: bool = False
+    refine_k3: bool = False
     robot_sigma_translation_m: float = 5e-5
     robot_sigma_rotation_rad: float = float(np.deg2rad(0.01))
     estimate_robot_sigma: bool = False

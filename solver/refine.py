@@ -121,7 +121,7 @@ def _estimate_robot_sigma(L: Layout, f: Fit, opt: SolveOptions) -> tuple[float, 
     redundancy numbers ``1 - h_jj``, clamped to 0.1x..10x of the configured values."""
     J = sparse_jacobian(L, f.theta).toarray()
     w = np.concatenate([f.weights, np.ones(6 * L.n_frames)])
-    cols = np.concatenate([free_indices(L, opt.fix_square_size),
+    cols = np.concatenate([free_indices(L, opt.fix_square_size, not opt.refine_k3),
                            np.arange(N_GLOBAL + L.n_intr, L.n_params)])
     Jw = J[:, cols] * np.sqrt(w)[:, None]
     C = np.linalg.inv(Jw.T @ Jw)
@@ -157,7 +157,7 @@ def solve(problem: CalibrationProblem, options: SolveOptions | None = None,
     # otherwise drag a free camera model anywhere), then are freed for the final rounds
     free_intr = opt.cost != "robust" and opt.refine_intrinsics
     L = _layout(problem, frames, masks, opt, sigma_px, sig, intr, False, free_intr)
-    gidx = free_indices(L, opt.fix_square_size)
+    gidx = free_indices(L, opt.fix_square_size, not opt.refine_k3)
     theta0 = start_vector(L, X, Y, s)
     nfev = iters = 0
     if opt.cost == "trimmed":
@@ -178,7 +178,7 @@ def solve(problem: CalibrationProblem, options: SolveOptions | None = None,
         outlier_stats: list = []
         for rnd in range(REJECTION_ROUNDS + SIGMA_ROUNDS + 2):
             L = _layout(problem, frames, masks, opt, sigma_px, sig, intr, True, free_intr)
-            gidx = free_indices(L, opt.fix_square_size)
+            gidx = free_indices(L, opt.fix_square_size, not opt.refine_k3)
             theta0 = start_vector(L, X, Y, s, np.array([delta[i] for i in frames]))
             f = fit(L, theta0, gidx, opt.loss, opt.loss_scale, opt.max_nfev)
             nfev, iters = nfev + f.nfev, iters + f.iterations
@@ -221,7 +221,7 @@ def _result(problem, opt, guess, L, f, rows, frames, masks, rej_frames, rej_poin
     P = L.n_points
     _, rms_px, _ = _frame_stats(L, f.theta, r)
     X, Y, s, intr, delta = _state(L, f.theta)
-    gidx = free_indices(L, opt.fix_square_size)
+    gidx = free_indices(L, opt.fix_square_size, not opt.refine_k3)
     names13 = parameter_names(problem.setup)
     dist_names = ("k1", "k2", "p1", "p2", "k3", "k4", "k5", "k6", "s1", "s2", "s3", "s4",
                   "tau_x", "tau_y")[:intr.dist.size]

@@ -154,6 +154,20 @@ def test_intrinsics_refinement_is_explicit(synthetic_scene):
     assert _errors(refined, truth)[0] < _errors(fixed, truth)[0]
 
 
+def test_joint_refinement_holds_k3_unless_asked(synthetic_scene):
+    problem, truth = synthetic_scene(37, n_poses=15)
+    dist = truth.intrinsics.dist.copy()
+    dist[4] = 0.0  # k3 as the intrinsics estimate leaves it
+    start = Intrinsics(1280, 720, truth.intrinsics.K, dist)
+    p = CalibrationProblem(problem.setup, problem.board, start, problem.observations)
+    held = solve(p, SolveOptions(refine_intrinsics=True))
+    freed = solve(p, SolveOptions(refine_intrinsics=True, refine_k3=True))
+    assert held.intrinsics.dist[4] == 0.0 and held.intrinsics.dist[0] != dist[0]
+    assert freed.intrinsics.dist[4] != 0.0
+    i_k3 = held.parameter_names.index("k3")
+    assert held.covariance[i_k3, i_k3] == 0.0  # a held parameter has no variance
+
+
 def test_same_input_gives_identical_result(synthetic_scene):
     problem, _ = synthetic_scene(38, n_poses=12, n_outlier_frames=1)
     a, b = solve(problem), solve(problem)
