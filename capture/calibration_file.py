@@ -20,6 +20,7 @@ from solver.problem import TRANSFORM_NAMES
 from solver.result import CalibrationResult
 from solver.transforms import check_rigid, quaternion_of, ur_pose_of
 from solver.uncertainty import AxisStd, Uncertainty
+from solver.validation import CalibrationModel
 
 FILE_FORMAT = "armcal-calibration"
 FILE_VERSION = 1
@@ -161,6 +162,26 @@ class Calibration:
     used_frames: tuple[str, ...]
     session_id: str | None
     raw: dict
+
+    @property
+    def model(self) -> CalibrationModel:
+        """What the calibration predicts with (solver.validation)."""
+        return CalibrationModel(self.setup, self.X, self.Y, self.square_size, self.intrinsics)
+
+    def frames_seen(self) -> set[str]:
+        """Ids of the frames its solve saw: used, rejected, or without a detected board."""
+        frames = self.raw.get("frames") or {}
+        seen = set(self.used_frames)
+        for key in ("rejected", "not_detected"):
+            seen |= {str(entry.get("frame")) for entry in frames.get(key) or []}
+        return seen
+
+    def held_out_frames(self, session) -> list:
+        """The frames of ``session`` this calibration was not solved from (all of them for
+        another session; for its own session, those added after the solve)."""
+        same = self.session_id is not None and self.session_id == session.header.session_id
+        seen = self.frames_seen() if same else set()
+        return [f for f in session.frames if f.id not in seen]
 
 
 def load_calibration(path: Path) -> Calibration:

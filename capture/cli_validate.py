@@ -15,29 +15,14 @@ from capture.cli import app, console, handle_errors, warn
 from solver.errors import InputError, ValidationFailed
 
 
-def model_of(calibration):
-    """The solver's :class:`CalibrationModel` of a loaded calibration file."""
-    from solver.validation import CalibrationModel
-
-    return CalibrationModel(calibration.setup, calibration.X, calibration.Y,
-                            calibration.square_size, calibration.intrinsics)
-
-
 def held_out_observations(calibration, session, detections):
-    """Observations of the session's frames that the calibration's solve did not see."""
+    """Observations of the session's frames that the calibration's solve did not see, and the
+    frames among them whose board was not found."""
     from solver.problem import Observation
 
-    same = calibration.session_id is not None and calibration.session_id == \
-        session.header.session_id
-    seen: set[str] = set()
-    if same:
-        seen = set(calibration.used_frames)
-        frames = calibration.raw.get("frames") or {}
-        seen |= {str(r.get("frame")) for r in frames.get("rejected") or []}
     observations, missing = [], []
-    for frame in session.frames:
-        if frame.id in seen:
-            continue
+    frames = calibration.held_out_frames(session)
+    for frame in frames:
         det = detections[frame.id]
         if det.found:
             observations.append(Observation(frame.id, frame.T_base_tcp, det.ids,
@@ -47,9 +32,10 @@ def held_out_observations(calibration, session, detections):
     if not observations:
         raise InputError(
             f"{session.path}: no frame the solve did not use has a detected board "
-            f"({len(session.frames)} frames, {len(seen)} used by the solve); validate on a "
-            "session of fresh poses (armcal validate --live, or capture one)")
-    return observations, missing, same
+            f"({len(session.frames)} frames, {len(session.frames) - len(frames)} seen by the "
+            "solve); validate on a session of fresh poses (armcal validate --live, or capture "
+            "one)")
+    return observations, missing
 
 
 def thresholds_from(cfg_validation: dict | None, rms_mm, p95_mm, rms_px) -> dict:
@@ -96,10 +82,10 @@ def validate_session(calibration_path: Path, session_dir: Path, thresholds: dict
     if not session.frames:
         raise InputError(f"{session_dir}: the session has no frames")
     detections = run_detection(session)
-    observations, missing, _same = held_out_observations(calibration, session, detections)
+    observations, missing = held_out_observations(calibration, session, detections)
     for entry in missing:
         warn(f"frame {entry}: board not found, not validated")
-    report = validate(model_of(calibration), session.header.board, observations, thresholds)
+    report = validate(calibration.model, session.header.board, observations, thresholds)
     return report, calibration
 
 
@@ -108,7 +94,7 @@ def print_drift(calibration, against: Path) -> None:
     from solver.validation import drift
 
     old = load_calibration(against)
-    d = drift(model_of(calibration), model_of(old))
+    d = drift(calibration.model, old.model)
     console.print(f"drift against {against}: RMS {d.rms_mm:.3f} mm, max {d.max_mm:.3f} mm over "
                   f"{d.n_points} workspace points (0.5-1.5 m in view), rotation "
                   f"{d.rotation_deg:.4f} deg, camera origin moved {d.camera_shift_mm:.3f} mm",

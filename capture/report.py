@@ -153,7 +153,7 @@ def gather(session_dir: Path, calibration_path: Path | None = None,
     if cal.setup != session.header.setup:
         raise InputError(f"{cal_path} is an {cal.setup} calibration but {session_dir} is an "
                          f"{session.header.setup} session")
-    model = CalibrationModel(cal.setup, cal.X, cal.Y, cal.square_size, cal.intrinsics)
+    model = cal.model
     notes = list(session.warnings)
     if cal.session_id and cal.session_id != session.header.session_id:
         notes.append(f"{cal_path} was solved from another session ({cal.session_id}); frame "
@@ -205,13 +205,8 @@ def validation_info(cal: Calibration, model: CalibrationModel, path: Path) -> Va
     if not session.frames:
         raise InputError(f"{path}: the validation session has no frames")
     detections = detect_session(session)
-    seen: set[str] = set()
-    if cal.session_id and cal.session_id == session.header.session_id:
-        seen = set(_statuses(cal))
     observations, frames, missing = [], [], []
-    for frame in session.frames:
-        if frame.id in seen:
-            continue
+    for frame in cal.held_out_frames(session):
         det = detections[frame.id]
         if not det.found:
             missing.append(f"{frame.id} ({det.reason})")
