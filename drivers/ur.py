@@ -158,8 +158,7 @@ class URArm:
         return self._sample()
 
     def _refresh_tcp_offset(self) -> None:
-        """Read the active TCP offset; during a stop keep the last value (the control script
-        cannot answer then), so that connecting to, or reading, a stopped arm still works."""
+        """Read the active TCP offset; during a stop (no script to answer) keep the last one."""
         link = self._link
         if link.control is None or not link.control.isProgramRunning():
             return
