@@ -56,6 +56,9 @@ def register() -> None:
 
 def main() -> None:
     """Console-script entry point."""
+    import cv2
+
+    cv2.setLogLevel(0)  # OpenCV's own log lines (hand-eye, V4L2): armcal reports in its words
     register()
     app(prog_name="armcal")
 

@@ -83,13 +83,15 @@ def guided_settings(cfg):
     target = StopTarget(**{k: plan_raw.pop(k) for k in list(plan_raw)
                            if k in StopTarget.__dataclass_fields__})
     explore = float(plan_raw.pop("explore_angle_deg", 10.0))
+    # eye-in-hand: turn the camera about a point near the board (default 0.5 m along tool z)
+    pivot = float(plan_raw.pop("explore_pivot_m", 0.5 if cfg.setup == "eye-in-hand" else 0.0))
     plan_settings = PlanSettings.from_dict({"n_poses": 40, **plan_raw}, where)
     limits, settle = cfg.robot.limits, cfg.robot.settle
     capture = CaptureSettings(kind="joint", speed=0.8 * limits.max_joint_speed,
                               acceleration=0.8 * limits.max_joint_acceleration,
                               dwell_s=settle.dwell_s, speed_tol=settle.speed_tol,
                               settle_timeout_s=settle.timeout_s)
-    return GuidedSettings(explore, target, plan_settings, capture)
+    return GuidedSettings(explore, pivot, target, plan_settings, capture)
 
 
 def session_header(cfg):
@@ -264,7 +266,8 @@ def plan_cmd(
     if start is None:
         raise InputError(f"{cfg.where}: robot.start_pose is needed to plan without the arm")
     if calibration is None:
-        plan = Plan(tuple(exploration_poses(start, settings.explore_angle_deg)), settings.plan,
+        plan = Plan(tuple(exploration_poses(start, settings.explore_angle_deg,
+                                            pivot_m=settings.explore_pivot_m)), settings.plan,
                     start)
         title = "exploration plan (the full plan follows from the first frames)"
     else:

@@ -38,22 +38,29 @@ class GuidedSettings:
     """Settings of a guided session (angles in degrees)."""
 
     explore_angle_deg: float = 10.0
+    explore_pivot_m: float = 0.0
     target: StopTarget = field(default_factory=StopTarget)
     plan: PlanSettings = field(default_factory=lambda: PlanSettings(n_poses=40))
     capture: CaptureSettings = field(default_factory=CaptureSettings)
 
 
-def exploration_poses(start: np.ndarray, angle_deg: float, step_m: float = 0.04
-                      ) -> list[PlannedPose]:
-    """The start pose and four nearby poses: ``angle_deg`` about the tcp x and y axes, each
-    also shifted by ``step_m`` along a different base direction (rotations about one point alone
-    leave the scale, hence the square size and the camera distance, undetermined)."""
+def exploration_poses(start: np.ndarray, angle_deg: float, step_m: float = 0.04,
+                      pivot_m: float = 0.0) -> list[PlannedPose]:
+    """The start pose and four nearby poses: turned by ``angle_deg`` about the tcp x and y axes
+    through a pivot ``pivot_m`` along the tool z axis, each also shifted by ``step_m`` along a
+    different base direction (rotations about one point alone leave the scale, hence the square
+    size and the camera distance, undetermined).
+
+    Eye-to-hand: pivot 0 (the board is near the TCP). Eye-in-hand: pivot about where the camera
+    looks (the board's distance), so that the board stays in view while the camera turns.
+    """
     poses = [np.asarray(start, float)]
     axes = ((1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0))
     shifts = ((1, 0, 0), (0, 1, 0), (0, 0, 1), (-0.7071, -0.7071, 0))
+    pivot = make_T(np.eye(3), [0.0, 0.0, pivot_m])
     for axis, shift in zip(axes, shifts):
         R = Rotation.from_rotvec(np.radians(angle_deg) * np.array(axis, float)).as_matrix()
-        T = start @ make_T(R, np.zeros(3))
+        T = start @ pivot @ make_T(R, np.zeros(3)) @ np.linalg.inv(pivot)
         T[:3, 3] += step_m * np.array(shift)
         poses.append(T)
     return [PlannedPose(k, T) for k, T in enumerate(poses)]
@@ -110,8 +117,9 @@ class GuidedSession:
         """All phases from ``start_T_base_tcp`` (or continuing the saved plan on resume)."""
         saved = load_plan(self.writer.path)
         if saved is None:
-            explore = Plan(tuple(exploration_poses(start_T_base_tcp,
-                                                   self.settings.explore_angle_deg)),
+            explore = Plan(tuple(exploration_poses(
+                start_T_base_tcp, self.settings.explore_angle_deg,
+                pivot_m=self.settings.explore_pivot_m)),
                            self.settings.plan, start_T_base_tcp)
             if not confirm_plan(explore, "explore"):
                 raise PlanDeclined("the exploration plan was not confirmed; nothing moved")

@@ -29,6 +29,32 @@ def test_demo_calibrates_the_simulated_cell_within_half_a_millimetre(tmp_path):
     assert re.search(r"frames used \d+ of \d+ captured", result.output)
 
 
+@pytest.mark.slow
+def test_capture_calibrates_the_eye_in_hand_sim_cell(tmp_path):
+    """The guided session for a wrist camera: the exploration turns about a point near the board,
+    the solve reads the chain the other way (T_tcp_camera, T_base_board)."""
+    import numpy as np
+
+    from capture.cell_config import builtin_config_path, load_cell_config
+    from drivers.sim.cell import SimCellSettings
+    from solver.transforms import rotation_angle_between
+
+    config = builtin_config_path("sim_cell_eye_in_hand.yaml")
+    result = runner.invoke(app, ["capture", "--config", str(config), "--out",
+                                 str(tmp_path / "s"), "--yes"])
+    assert result.exit_code == 0, result.output
+    assert "calibration (eye-in-hand)" in result.output
+    data = yaml.safe_load((tmp_path / "s" / "calibration.yaml").read_text())
+    cfg = load_cell_config(config)
+    truth = SimCellSettings.from_dict(cfg.sim_mapping(), where=cfg.where).truth
+    T = np.asarray(data["T_tcp_camera"]["matrix"])
+    std = np.asarray(data["uncertainty"]["T_tcp_camera"]["translation_std_mm"])
+    error_mm = np.abs(T[:3, 3] - truth.T_tcp_camera[:3, 3]) * 1000
+    assert np.linalg.norm(error_mm) < 0.5
+    assert np.all(error_mm < 4 * std + 0.05)  # within 4 sigma per axis (+ rendering bias)
+    assert np.degrees(rotation_angle_between(T, truth.T_tcp_camera)) < 0.05
+
+
 def test_capture_without_confirmation_moves_nothing(tmp_path):
     from capture.cell_config import builtin_config_path
 

@@ -1,0 +1,87 @@
+# A simulated EYE-IN-HAND cell: the camera rides on the tool, the 9 x 6 checkerboard lies on the
+# table, printed side up (board z, out of its back, points down: base -z). At the start pose the
+# camera looks down at the board from 0.68 m. Same camera, noise and arm as sim_cell.yaml.
+# Frames and units as in sim_cell.yaml.
+
+setup: eye-in-hand
+
+# The board as the user measured it (nominal). The printer scaled it: the true square
+# (truth.square_size) is 2.5 % larger, which the solver is expected to find.
+board:
+  type: checkerboard
+  inner_corners: [9, 6]
+  square_size: 0.025
+
+# Unknown: estimated from the captured images (Zhang's method). Could be a 4.2 mapping or a path.
+intrinsics: null
+
+robot:
+  driver: sim
+  limits:
+    workspace_min: [0.15, -0.45, 0.10]   # TCP box in the base frame, m
+    workspace_max: [0.80, 0.60, 0.90]
+    max_speed: 0.25                      # TCP, m/s
+    max_acceleration: 0.5                # TCP, m/s^2
+    max_joint_speed: 0.6                 # rad/s
+    max_joint_acceleration: 1.2          # rad/s^2
+  settle:
+    dwell_s: 0.3        # the TCP speed must stay below speed_tol this long
+    speed_tol: 0.001    # m/s
+    timeout_s: 5.0
+  # UR pose [x, y, z, rx, ry, rz] (m, rotation vector rad) with the board facing the camera
+  start_pose: [0.4199, 0.0244, 0.7287, 3.1296, -0.2738, 0.0]
+  sim:
+    tcp_offset: [0.0, 0.0, 0.05, 0.0, 0.0, 0.0]   # TCP on the flange (board mount), UR pose
+    shoulder: [0.0, 0.0, 0.163]   # centre of the reach shell, m
+    reach_min: 0.20               # the flange must stay 0.20 .. 0.85 m from the shoulder
+    reach_max: 0.85
+    noise_translation_m: 2.0e-5   # std of the noise on reported poses, per axis
+    noise_rotation_rad: 3.0e-5
+    time_scale: 0.25              # wall s per simulated s: moves run 4x faster than real
+    speed_slider: 1.0             # the pendant's speed fraction
+    link_timeout_s: 0.5
+    fault: none                   # none | protective_stop | program_stopped | emergency_stop | unreachable
+
+camera:
+  driver: sim
+  sim:
+    width: 1280
+    height: 720
+    fps: 30.0
+    buffers: 4               # driver buffers: a naive read after a pause returns old frames
+    latency_s: null          # exposure start to availability (null: one frame period)
+    blur_sigma_px: 0.7       # focus blur, output pixels
+    noise_std: 2.0           # sensor noise, grey levels
+    exposure: 1.0            # gain: black 30, white 220 grey levels at 1.0
+    light_gradient: 0.15     # brighter to the right by 15 %
+    background: 110          # grey level behind the board
+    supersample: 4
+    stale_buffers: false     # true: grab_after skips flushing (tests the engine's check)
+    fault: none              # none | unplugged | dropped
+
+# Ground truth of the simulation (read by the sim drivers only; a calibration should find it).
+truth:
+  T_tcp_camera:                       # the camera on the tool
+    translation: [0.06, -0.01, 0.03]
+    rotation_vector: [0.03716, -0.0508, 0.08815]
+  T_base_board:                       # the board on the table
+    translation: [0.35, 0.12, 0.02]
+    rotation_vector: [3.14159265, 0.0, 0.0]
+  square_size: 0.02562       # 2.5 % larger than the nominal 0.025
+  intrinsics:                # design.md 4.2 (ROS camera_info layout)
+    image_width: 1280
+    image_height: 720
+    camera_name: sim_camera
+    camera_matrix:
+      rows: 3
+      cols: 3
+      data: [1850.0, 0.0, 641.3, 0.0, 1850.8, 358.2, 0.0, 0.0, 1.0]
+    distortion_model: plumb_bob
+    distortion_coefficients:
+      rows: 1
+      cols: 5
+      data: [-0.092, 0.114, 0.00042, -0.00031, -0.041]
+
+# Free sections for later issues (pose plan, validation thresholds), kept as raw mappings.
+# plan: {}
+# validation: {}
