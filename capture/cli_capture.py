@@ -229,12 +229,12 @@ def capture_validation_poses(cfg, calibration_path: Path, out: Path, n_poses: in
                                  depth_range=settings.plan.depth_range)
     plan = plan_poses(estimate, cfg.board, start, arm.limits, plan_settings,
                       is_allowed=arm.check_reachable)
+    if not make_confirm_plan(arm, settings.capture, assume_yes)(plan, "validation"):
+        raise PlanDeclined("the validation plan was not confirmed; nothing moved")
     writer = SessionWriter.create(out, session_header(cfg), cal.intrinsics)
     try:
         arm.connect()
         camera.open()
-        if not make_confirm_plan(arm, settings.capture, assume_yes)(plan, "validation"):
-            raise PlanDeclined("the validation plan was not confirmed; nothing moved")
         engine = CaptureEngine(arm, camera, writer, lambda img: detect_board(img, cfg.board),
                                TerminalUI(), settings.capture)
         engine.run(plan)

@@ -83,3 +83,25 @@ def test_bad_calibration_file_exits_2(content, message, held_out_session, tmp_pa
     result = runner.invoke(app, ["validate", str(path), str(held_out_session)])
     assert result.exit_code == 2, result.output
     assert message in result.output and "Traceback" not in result.output
+
+
+def test_live_validation_on_the_simulated_cell(calibration, tmp_path):
+    """--live: plan fresh poses with the calibration, capture them on the cell, validate."""
+    from capture.cell_config import builtin_config_path
+
+    result = runner.invoke(app, ["validate", str(calibration), str(tmp_path / "fresh"), "--live",
+                                 "--config", str(builtin_config_path()), "--poses", "4",
+                                 "--yes"])
+    assert result.exit_code == 0, result.output
+    assert "PASS" in result.output and "on 4 held-out frames" in result.output
+    assert len(list((tmp_path / "fresh" / "frames").glob("*.png"))) == 4
+
+
+def test_live_validation_needs_a_yes(calibration, tmp_path):
+    from capture.cell_config import builtin_config_path
+
+    result = runner.invoke(app, ["validate", str(calibration), str(tmp_path / "fresh"), "--live",
+                                 "--config", str(builtin_config_path())])
+    assert result.exit_code == 1
+    assert "nothing moved" in result.output
+    assert not (tmp_path / "fresh").exists(), "a declined plan leaves no session behind"

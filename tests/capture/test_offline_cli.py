@@ -1,0 +1,74 @@
+"""``armcal detect`` (table, overlays, cache) and ``armcal intrinsics`` on a rendered session."""
+
+from __future__ import annotations
+
+import shutil
+
+import cv2
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from capture.cli import app, register
+from capture.yaml_files import load_intrinsics
+
+register()
+runner = CliRunner()
+
+
+@pytest.fixture
+def session(rendered_session, tmp_path):
+    copy = tmp_path / "s"
+    shutil.copytree(rendered_session, copy, ignore=shutil.ignore_patterns("cache", "*.yaml.bak"))
+    (copy / "calibration.yaml").unlink(missing_ok=True)
+    return copy
+
+
+def test_detect_prints_every_frame_and_writes_overlays(session, tmp_path):
+    result = runner.invoke(app, ["detect", str(session), "--overlays", str(tmp_path / "ov")])
+    assert result.exit_code == 0, result.output
+    assert "board found in 14 of 14 frames" in result.output
+    for k in range(1, 15):
+        assert f"f{k:04d}" in result.output
+    pngs = sorted((tmp_path / "ov").glob("*.png"))
+    assert len(pngs) == 14
+    overlay = cv2.imread(str(pngs[0]))
+    original = cv2.imread(str(session / "frames" / "f0001.png"))
+    assert overlay.shape[:2] == original.shape[:2]
+    # the circles are drawn in colour on a grey frame
+    assert np.abs(overlay[..., 1].astype(int) - overlay[..., 2].astype(int)).max() > 100
+    assert list((session / "cache" / "detections").glob("*.json")), "detections are cached"
+
+
+def test_detect_reuses_the_cache(session, monkeypatch):
+    assert runner.invoke(app, ["detect", str(session)]).exit_code == 0
+    import capture.detect_runner as runner_module
+
+    def no_detection(*_args, **_kwargs):
+        raise AssertionError("detected again although every frame is cached")
+
+    monkeypatch.setattr(runner_module, "_detect_file", no_detection)
+    result = runner.invoke(app, ["detect", str(session)])
+    assert result.exit_code == 0, result.output
+
+
+def test_intrinsics_are_estimated_near_the_truth(session, sim_scene):
+    result = runner.invoke(app, ["intrinsics", str(session)])
+    assert result.exit_code == 0, result.output
+    estimated = load_intrinsics(session / "intrinsics.yaml")
+    K_true = sim_scene.truth.intrinsics.K
+    std = estimated.std
+    # within 5 of OpenCV's own standard deviations (or 0.5 % for the focal lengths)
+    assert abs(estimated.K[0, 0] - K_true[0, 0]) < max(5 * std["fx"], 0.005 * K_true[0, 0])
+    assert abs(estimated.K[0, 2] - K_true[0, 2]) < max(5 * std["cx"], 3.0)
+    assert abs(estimated.K[1, 2] - K_true[1, 2]) < max(5 * std["cy"], 3.0)
+    assert estimated.rms_px < 0.2
+    again = runner.invoke(app, ["intrinsics", str(session)])
+    assert again.exit_code == 2 and "--force" in again.output
+    assert runner.invoke(app, ["intrinsics", str(session), "--force"]).exit_code == 0
+
+
+def test_detect_on_an_empty_folder_is_one_line(tmp_path):
+    result = runner.invoke(app, ["detect", str(tmp_path)])
+    assert result.exit_code == 2
+    assert "session.yaml" in result.output and "Traceback" not in result.output
