@@ -134,9 +134,23 @@ def run_capture(cfg, out: Path, *, resume: bool, assume_yes: bool, arm=None, cam
                  f"{len(writer.frames)} frames; continue with: armcal capture "
                  f"--config {cfg.path} --out {out} --resume")
             raise
+        except PlanDeclined:
+            if not resume:
+                _remove_if_untouched(Path(out))
+            raise
     finally:
         _close(arm, camera)
     return writer, outcome, session
+
+
+def _remove_if_untouched(folder: Path) -> None:
+    """Remove a session folder that holds only what creating it wrote (no frame, no record)."""
+    created = {"session.yaml", "intrinsics.yaml", "frames"}
+    names = {p.name for p in folder.iterdir()}
+    if names <= created and not any((folder / "frames").iterdir()):
+        import shutil
+
+        shutil.rmtree(folder)
 
 
 def _close(arm, camera) -> None:

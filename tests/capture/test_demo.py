@@ -62,6 +62,7 @@ def test_capture_without_confirmation_moves_nothing(tmp_path):
                                  "--out", str(tmp_path / "s")])
     assert result.exit_code == 1, result.output
     assert "pass --yes to move without asking; nothing moved" in result.output
+    assert not (tmp_path / "s").exists(), "a declined plan leaves no session behind"
 
 
 def test_capture_refuses_an_existing_session_without_resume(tmp_path):
