@@ -161,6 +161,32 @@ def _close(arm, camera) -> None:
             warn(f"closing {type(device).__name__}: {exc}")
 
 
+def live_status(det, board, intrinsics, image_shape) -> str:
+    """One line of live feedback: found, corners, where in the image, how big, how far."""
+    if not det.found:
+        return f"board not found: {det.reason}"
+    height, width = image_shape[:2]
+    centre = det.corners_px.mean(axis=0)
+    span = det.corners_px.max(axis=0) - det.corners_px.min(axis=0)
+    where = ("left" if centre[0] < width / 3 else "right" if centre[0] > 2 * width / 3
+             else "centre")
+    where = ("top " if centre[1] < height / 3 else "bottom " if centre[1] > 2 * height / 3
+             else "") + where
+    text = (f"board found: {len(det.ids)} of {board.n_corners} corners, {where} of the image "
+            f"(centre {centre[0]:.0f}, {centre[1]:.0f} px), spanning {100 * span[0] / width:.0f}"
+            f" % x {100 * span[1] / height:.0f} % of it")
+    if intrinsics is not None:
+        from solver.initial_guess import board_pose
+
+        try:
+            T_camera_board, _, _ = board_pose(board.corner_points()[det.ids], det.corners_px,
+                                              intrinsics)
+            text += f", {np.linalg.norm(T_camera_board[:3, 3]):.2f} m from the camera"
+        except (ValueError, ArithmeticError):
+            pass
+    return text
+
+
 def guide_to_start(arm, camera, cfg) -> np.ndarray:
     """Freedrive with live feedback until the user presses Enter; returns the pose then."""
     import select
@@ -177,13 +203,8 @@ def guide_to_start(arm, camera, cfg) -> np.ndarray:
         while True:
             frame = camera.grab_after(time.monotonic(), timeout_s=2.0)
             det = detect_board(frame.image, cfg.board)
-            if det.found:
-                centre = det.corners_px.mean(axis=0)
-                status = (f"board found: {len(det.ids)} corners, centre at "
-                          f"({centre[0]:.0f}, {centre[1]:.0f}) px")
-            else:
-                status = f"board not found: {det.reason}"
-            console.print(status, highlight=False)
+            console.print(live_status(det, cfg.board, cfg.intrinsics, frame.image.shape),
+                          highlight=False)
             if select.select([sys.stdin], [], [], 0.0)[0]:
                 sys.stdin.readline()
                 if det.found:

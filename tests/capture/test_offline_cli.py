@@ -72,3 +72,20 @@ def test_detect_on_an_empty_folder_is_one_line(tmp_path):
     result = runner.invoke(app, ["detect", str(tmp_path)])
     assert result.exit_code == 2
     assert "session.yaml" in result.output and "Traceback" not in result.output
+
+
+def test_live_feedback_line_says_where_and_how_far(session, sim_scene):
+    from capture.cli_capture import live_status
+    from capture.session import load_session
+    from solver.detection import Detection, detect_board
+
+    stored = load_session(session)
+    image = stored.read_image(stored.frames[0])
+    det = detect_board(image, sim_scene.cfg.board)
+    line = live_status(det, sim_scene.cfg.board, sim_scene.truth.intrinsics, image.shape)
+    assert line.startswith("board found: 54 of 54 corners") and "of the image" in line
+    distance = float(line.split(", ")[-1].split(" m from")[0])
+    assert 0.7 < distance < 1.5  # the sim camera is about 1 m from the board
+    missing = live_status(Detection(False, reason="too dark"), sim_scene.cfg.board, None,
+                          image.shape)
+    assert missing == "board not found: too dark"
