@@ -69,21 +69,21 @@ def software_versions() -> dict:
 
     versions = {"armcal": _armcal_version(), "python": platform.python_version(),
                 "numpy": np.__version__, "scipy": scipy.__version__, "opencv": cv2.__version__}
-    try:
-        from importlib.metadata import version
+    from importlib.metadata import PackageNotFoundError, version
 
+    try:
         versions["ur_rtde"] = version("ur_rtde")
-    except Exception:  # noqa: BLE001 - optional, absent on platforms without wheels
+    except PackageNotFoundError:  # optional: absent on platforms without wheels
         versions["ur_rtde"] = None
     return versions
 
 
 def _armcal_version() -> str:
-    try:
-        from importlib.metadata import version
+    from importlib.metadata import PackageNotFoundError, version
 
+    try:
         return version("armcal")
-    except Exception:  # noqa: BLE001 - running from a source tree that is not installed
+    except PackageNotFoundError:  # running from a source tree that is not installed
         return "unknown"
 
 
