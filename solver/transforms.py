@@ -69,7 +69,7 @@ def quaternion_of(T: np.ndarray) -> np.ndarray:
 
 
 def params_of(T: np.ndarray) -> np.ndarray:
-    """(6,) parameter vector ``[tx, ty, tz, rx, ry, rz]`` (m, rotation vector rad) of a transform."""
+    """(6,) parameters ``[tx, ty, tz, rx, ry, rz]`` (m, rotation vector rad) of a transform."""
     return ur_pose_of(T)
 
 

@@ -196,7 +196,8 @@ def resolve_resample(problem: CalibrationProblem, result: CalibrationResult,
     theta0 = start_vector(L, result.X, result.Y, result.square_size,
                           result.corrections_theta[np.asarray(sample)] if robust else None)
     loss = opt.loss if robust else None
-    f = fit(L, theta0, free_indices(L, opt.fix_square_size, not opt.refine_k3), loss, opt.loss_scale, opt.max_nfev,
+    free = free_indices(L, opt.fix_square_size, not opt.refine_k3)
+    f = fit(L, theta0, free, loss, opt.loss_scale, opt.max_nfev,
             jacobian=False, tol=1e-8)   # changes the answer by ~1e-7 mm, 1e-6 of its std
     if not np.all(np.isfinite(f.theta[:13])):
         return None
