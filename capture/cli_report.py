@@ -19,13 +19,21 @@ def report_cmd(
                                     help="Session of fresh poses to validate on (default: a "
                                     "'validation' folder inside or beside SESSION, if any)."),
     out: Path = typer.Option(None, "--out", help="Report folder (default SESSION/report)."),
+    config: Path = typer.Option(None, "--config",
+                                help="Cell config whose validation thresholds apply."),
 ) -> None:
     """Write an HTML report: result and error bars, residuals, coverage, poses, validation."""
     from capture.report import write_report
     from capture.session import load_session
 
+    thresholds = None
+    if config is not None:
+        from capture.cell_config import load_cell_config
+        from capture.cli_validate import thresholds_from
+
+        thresholds = thresholds_from(load_cell_config(config).validation, None, None, None)
     for message in load_session(session_dir).warnings:
         warn(message)
     with console.status("writing the report"):
-        index = write_report(session_dir, calibration, validation, out)
+        index = write_report(session_dir, calibration, validation, out, thresholds)
     console.print(f"wrote {index}")

@@ -139,7 +139,7 @@ def _statuses(cal: Calibration) -> dict[str, tuple[str, str]]:
 
 
 def gather(session_dir: Path, calibration_path: Path | None = None,
-           validation_session: Path | None = None) -> ReportData:
+           validation_session: Path | None = None, thresholds: dict | None = None) -> ReportData:
     """Load, detect (cached) and predict everything the report shows."""
     session_dir = Path(session_dir)
     session = load_session(session_dir)
@@ -173,31 +173,32 @@ def gather(session_dir: Path, calibration_path: Path | None = None,
         frames.append(frame_info(model, board, frame, det, status=status, reason=reason,
                                  raw=cal.raw, rejected_ids=rejected_points.get(frame.id, ())))
     first = session.read_image(session.frames[0])
-    validation = _validation(cal, model, session_dir, validation_session, notes)
+    validation = _validation(cal, model, session_dir, validation_session, notes, thresholds)
     return ReportData(session, cal, model, frames, (int(first.shape[1]), int(first.shape[0])),
                       validation, notes)
 
 
 def _validation(cal: Calibration, model, session_dir: Path, given: Path | None,
-                notes: list[str]) -> ValidationInfo | None:
+                notes: list[str], thresholds: dict | None = None) -> ValidationInfo | None:
     """Validation on ``given`` (errors are InputError) or on a ``validation`` session found
     beside or inside the session (errors become a note)."""
     if given is not None:
-        return validation_info(cal, model, Path(given))
+        return validation_info(cal, model, Path(given), thresholds)
     for candidate in (session_dir / "validation", session_dir.parent / "validation"):
         if (candidate / "session.yaml").is_file() and candidate.resolve() != \
                 session_dir.resolve():
             try:
-                return validation_info(cal, model, candidate)
+                return validation_info(cal, model, candidate, thresholds)
             except InputError as exc:
                 notes.append(f"found {candidate} but could not validate on it: {exc}")
                 return None
     return None
 
 
-def validation_info(cal: Calibration, model: CalibrationModel, path: Path) -> ValidationInfo:
-    """``armcal validate``'s metrics (default thresholds) on the frames of ``path`` that the
-    solve did not use, with per-frame predictions for the overlays."""
+def validation_info(cal: Calibration, model: CalibrationModel, path: Path,
+                    thresholds: dict | None = None) -> ValidationInfo:
+    """``armcal validate``'s metrics (``thresholds``, default DEFAULT_THRESHOLDS) on the frames
+    of ``path`` that the solve did not use, with per-frame predictions for the overlays."""
     session = load_session(path)
     if session.header.setup != cal.setup:
         raise InputError(f"{path}: session is {session.header.setup} but {cal.path} is an "
@@ -217,7 +218,8 @@ def validation_info(cal: Calibration, model: CalibrationModel, path: Path) -> Va
     if not observations:
         raise InputError(f"{path}: no frame the solve did not use has a detected board "
                          f"({len(session.frames)} frames)")
-    report = validate(model, session.header.board, observations, dict(DEFAULT_THRESHOLDS))
+    report = validate(model, session.header.board, observations,
+                      dict(thresholds or DEFAULT_THRESHOLDS))
     return ValidationInfo(path, report, frames, missing)
 
 
@@ -335,7 +337,8 @@ def _overlays(data: ReportData, frames: list[FrameInfo], png: _PngWriter, out: d
 
 
 def write_report(session_dir: Path, calibration_path: Path | None = None,
-                 validation_session: Path | None = None, out_dir: Path | None = None) -> Path:
+                 validation_session: Path | None = None, out_dir: Path | None = None,
+                 thresholds: dict | None = None) -> Path:
     """Write the report folder (default ``SESSION/report``); returns the path of index.html.
 
     Raises InputError (one line, naming the file) on a missing session or calibration, a
@@ -344,7 +347,7 @@ def write_report(session_dir: Path, calibration_path: Path | None = None,
     """
     from capture.report_html import render
 
-    data = gather(session_dir, calibration_path, validation_session)
+    data = gather(session_dir, calibration_path, validation_session, thresholds)
     folder = Path(out_dir) if out_dir is not None else Path(session_dir) / "report"
     folder.mkdir(parents=True, exist_ok=True)
     figures = write_figures(data, folder)

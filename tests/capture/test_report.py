@@ -257,3 +257,22 @@ def test_a_headless_browser_loads_every_image(cell, tmp_path):
     image = cv2.imread(str(shot), cv2.IMREAD_COLOR)
     assert image is not None and image.shape[:2] == (2000, 1280)
     assert cv2.cvtColor(image, cv2.COLOR_BGR2GRAY).std() > 15  # text, tables and figures
+
+
+def test_thresholds_come_from_the_cell_config(cell, held_out_session, tmp_path):
+    """With --config, the cell's validation thresholds decide the report's verdict."""
+    import yaml
+
+    from capture.cell_config import builtin_config_path
+
+    data = yaml.safe_load(builtin_config_path().read_text())
+    data["validation"] = {"rms_px": 1e-6}  # nothing can pass this (the board is inline)
+    strict = tmp_path / "strict_cell.yaml"
+    strict.write_text(yaml.safe_dump(data))
+    out = tmp_path / "strict_report"
+    result = runner.invoke(app, ["report", str(cell[0]), "--validation", str(held_out_session),
+                                 "--out", str(out), "--config", str(strict)])
+    assert result.exit_code == 0, result.output
+    section = (out / "index.html").read_text(encoding="utf-8").split(
+        "<h2>Validation on fresh poses</h2>")[1].split("<h2>")[0]
+    assert ">FAIL</span>" in section and "rms_px" in section
