@@ -49,16 +49,24 @@ def register() -> None:
         cli_check,
         cli_demo,
         cli_offline,
+        cli_report,
         cli_solve,
         cli_validate,
     )
 
 
-def main() -> None:
-    """Console-script entry point."""
+def quiet_opencv() -> None:
+    """Silence OpenCV's own log lines (hand-eye, V4L2): armcal reports failures in its words."""
     import cv2
 
-    cv2.setLogLevel(0)  # OpenCV's own log lines (hand-eye, V4L2): armcal reports in its words
+    logging = getattr(getattr(cv2, "utils", None), "logging", None)
+    if logging is not None and hasattr(logging, "setLogLevel"):
+        logging.setLogLevel(logging.LOG_LEVEL_SILENT)
+
+
+def main() -> None:
+    """Console-script entry point."""
+    quiet_opencv()
     register()
     app(prog_name="armcal")
 

@@ -18,16 +18,53 @@ from solver.errors import ArmcalError, InputError
 
 
 class TerminalUI:
-    """The engine's link to the person at the cell (a protective-stop recovery always asks)."""
+    """The engine's link to the person at the cell: one status line per pose above a progress
+    bar; questions pause the bar. A protective-stop recovery always asks at the terminal."""
+
+    def __init__(self):
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
+
+        self.progress = Progress(TextColumn("capturing"), BarColumn(), MofNCompleteColumn(),
+                                 TextColumn("{task.description}"), console=console,
+                                 transient=True)
+        self.task = None
 
     def confirm(self, question: str) -> bool:
         if not sys.stdin.isatty():
             warn(f"{question} -- no terminal to answer on: not recovering")
             return False
-        return typer.confirm(question, default=False)
+        with self.paused():
+            return typer.confirm(question, default=False)
 
     def pose_status(self, done: int, total: int, message: str) -> None:
         console.print(f"[{done:>3}/{total}] {message}", highlight=False)
+        if self.task is None:
+            self.progress.start()
+            self.task = self.progress.add_task("", total=total)
+        self.progress.update(self.task, completed=done, total=total,
+                             description=message.split(":")[0])
+
+    def paused(self):
+        """A context in which the bar is hidden (for prompts and plan tables)."""
+        import contextlib
+
+        @contextlib.contextmanager
+        def pause():
+            live = self.task is not None and self.progress.live.is_started
+            if live:
+                self.progress.stop()
+            try:
+                yield
+            finally:
+                if live:
+                    self.progress.start()
+
+        return pause()
+
+    def close(self) -> None:
+        if self.task is not None:
+            self.progress.stop()
+            self.task = None
 
 
 def plan_table(plan, title: str) -> Table:
@@ -125,10 +162,17 @@ def run_capture(cfg, out: Path, *, resume: bool, assume_yes: bool, arm=None, cam
         if start is None:
             start = guide_to_start(arm, camera, cfg)
         size = (int(report.values.get("width", 0)), int(report.values.get("height", 0)))
-        session = GuidedSession(arm, camera, writer, TerminalUI(), cfg.setup, cfg.board,
+        ui = TerminalUI()
+        session = GuidedSession(arm, camera, writer, ui, cfg.setup, cfg.board,
                                 cfg.intrinsics, size, settings)
+        confirm_plan = make_confirm_plan(arm, settings.capture, assume_yes)
+
+        def confirm_paused(plan, phase: str) -> bool:
+            with ui.paused():
+                return confirm_plan(plan, phase)
+
         try:
-            outcome = session.run(start, make_confirm_plan(arm, settings.capture, assume_yes))
+            outcome = session.run(start, confirm_paused)
         except KeyboardInterrupt:
             warn(f"interrupted: the arm was stopped and {out} closed with "
                  f"{len(writer.frames)} frames; continue with: armcal capture "
@@ -138,6 +182,8 @@ def run_capture(cfg, out: Path, *, resume: bool, assume_yes: bool, arm=None, cam
             if not resume:
                 _remove_if_untouched(Path(out))
             raise
+        finally:
+            ui.close()
     finally:
         _close(arm, camera)
     return writer, outcome, session
@@ -270,9 +316,13 @@ def capture_validation_poses(cfg, calibration_path: Path, out: Path, n_poses: in
     try:
         arm.connect()
         camera.open()
+        ui = TerminalUI()
         engine = CaptureEngine(arm, camera, writer, lambda img: detect_board(img, cfg.board),
-                               TerminalUI(), settings.capture)
-        engine.run(plan)
+                               ui, settings.capture)
+        try:
+            engine.run(plan)
+        finally:
+            ui.close()
     finally:
         _close(arm, camera)
     return writer

@@ -19,7 +19,6 @@ from capture.cli import app, register
 from solver.transforms import T_from_rotvec
 
 register()
-import capture.cli_report  # noqa: E402,F401  (registers `report` until cli.register() does)
 
 runner = CliRunner()
 CHROMIUM = Path("/usr/bin/chromium")

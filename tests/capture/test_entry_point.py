@@ -1,0 +1,33 @@
+"""The installed entry point itself (``main``), run in a subprocess as a user would run it."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+
+def _armcal(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "capture", *args], capture_output=True,
+                          text=True, timeout=120, check=False)
+
+
+def test_help_lists_every_command():
+    result = _armcal("--help")
+    assert result.returncode == 0, result.stderr
+    for command in ("import", "detect", "intrinsics", "solve", "validate", "report", "check",
+                    "plan", "capture", "demo"):
+        assert command in result.stdout
+
+
+def test_bad_input_through_main_is_one_line_and_exit_2(tmp_path):
+    result = _armcal("solve", str(tmp_path / "missing"))
+    assert result.returncode == 2
+    assert "Traceback" not in result.stderr
+    assert result.stderr.strip().count("\n") == 0 and "session folder not found" in result.stderr
+
+
+def test_check_on_the_builtin_sim_cell_through_main():
+    result = _armcal("check")
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert "ready for capture" in result.stdout
+    assert "[ WARN" not in result.stderr and "[ERROR" not in result.stderr
