@@ -176,6 +176,14 @@ class Calibration:
             seen |= {str(entry.get("frame")) for entry in frames.get(key) or []}
         return seen
 
+    def check_session(self, session) -> None:
+        """InputError unless ``session`` has frames and is of this calibration's setup."""
+        if session.header.setup != self.setup:
+            raise InputError(f"{session.path}: session is {session.header.setup} but "
+                             f"{self.path} is an {self.setup} calibration")
+        if not session.frames:
+            raise InputError(f"{session.path}: the session has no frames")
+
     def held_out_frames(self, session) -> list:
         """The frames of ``session`` this calibration was not solved from (all of them for
         another session; for its own session, those added after the solve)."""

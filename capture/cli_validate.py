@@ -76,11 +76,7 @@ def validate_session(calibration_path: Path, session_dir: Path, thresholds: dict
 
     calibration = load_calibration(calibration_path)
     session = load_session_checked(session_dir)
-    if session.header.setup != calibration.setup:
-        raise InputError(f"{session_dir}: session is {session.header.setup} but "
-                         f"{calibration_path} is an {calibration.setup} calibration")
-    if not session.frames:
-        raise InputError(f"{session_dir}: the session has no frames")
+    calibration.check_session(session)
     detections = run_detection(session)
     observations, missing = held_out_observations(calibration, session, detections)
     for entry in missing:

@@ -200,11 +200,7 @@ def validation_info(cal: Calibration, model: CalibrationModel, path: Path,
     """``armcal validate``'s metrics (``thresholds``, default DEFAULT_THRESHOLDS) on the frames
     of ``path`` that the solve did not use, with per-frame predictions for the overlays."""
     session = load_session(path)
-    if session.header.setup != cal.setup:
-        raise InputError(f"{path}: session is {session.header.setup} but {cal.path} is an "
-                         f"{cal.setup} calibration")
-    if not session.frames:
-        raise InputError(f"{path}: the validation session has no frames")
+    cal.check_session(session)
     detections = detect_session(session)
     observations, frames, missing = [], [], []
     for frame in cal.held_out_frames(session):
