@@ -105,3 +105,16 @@ def test_live_validation_needs_a_yes(calibration, tmp_path):
     assert result.exit_code == 1
     assert "nothing moved" in result.output
     assert not (tmp_path / "fresh").exists(), "a declined plan leaves no session behind"
+
+
+def test_a_session_of_the_other_setup_is_refused(calibration, held_out_session, tmp_path):
+    import shutil
+
+    other = tmp_path / "other"
+    shutil.copytree(held_out_session, other, ignore=shutil.ignore_patterns("cache"))
+    header = other / "session.yaml"
+    header.write_text(header.read_text().replace("setup: eye-to-hand", "setup: eye-in-hand"))
+    result = runner.invoke(app, ["validate", str(calibration), str(other)])
+    assert result.exit_code == 2, result.output
+    assert "session is eye-in-hand but" in result.output and "eye-to-hand calibration" in \
+        result.output
