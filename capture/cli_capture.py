@@ -26,7 +26,7 @@ class TerminalUI:
 
         self.progress = Progress(TextColumn("capturing"), BarColumn(), MofNCompleteColumn(),
                                  TextColumn("{task.description}"), console=console,
-                                 transient=True)
+                                 transient=True, disable=not console.is_terminal)
         self.task = None
 
     def confirm(self, question: str) -> bool:

@@ -13,8 +13,10 @@ from solver.errors import InputError
 
 
 def _progress() -> Progress:
+    """A transient progress bar, shown only on a terminal (piped output stays line-clean)."""
     return Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                    TimeElapsedColumn(), console=console, transient=True)
+                    TimeElapsedColumn(), console=console, transient=True,
+                    disable=not console.is_terminal)
 
 
 def load_session_checked(path: Path):

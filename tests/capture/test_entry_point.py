@@ -31,3 +31,15 @@ def test_check_on_the_builtin_sim_cell_through_main():
     assert result.returncode == 0, result.stdout + result.stderr
     assert "ready for capture" in result.stdout
     assert "[ WARN" not in result.stderr and "[ERROR" not in result.stderr
+
+
+def test_validate_verdict_is_the_first_line_of_piped_output(rendered_session, held_out_session,
+                                                             tmp_path):
+    """Scripts read the verdict from the first line: no progress display may come before it."""
+    calibration = tmp_path / "calibration.yaml"
+    solved = _armcal("solve", str(rendered_session), "-o", str(calibration), "--bootstrap", "0",
+                     "--folds", "0")
+    assert solved.returncode == 0, solved.stdout + solved.stderr
+    result = _armcal("validate", str(calibration), str(held_out_session))
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert result.stdout.splitlines()[0].startswith("PASS ")
