@@ -217,7 +217,8 @@ def scaling_table(sizes=(25, 100, 400)) -> list[str]:
             times.append(total)
             peaks.append(r["peak_mb"])
             rows.append(f"| {'estimated' if estimate else 'fixed'} | {n} | {r['solve']:.2f} | "
-                        f"{r['cv']:.2f} | {r['boot']:.2f} | {total:.2f} | {r['peak_mb']:.0f} |")
+                        f"{r['cv']:.2f} | {r['boot']:.2f} | {total:.2f} | {r['peak_mb']:.0f} "
+                        f"({r['base_mb']:.0f} before the solve) |")
         slope = np.polyfit(np.log(sizes), np.log(times), 1)[0]
         rows.append(f"| {'estimated' if estimate else 'fixed'} | growth exponent | | | | "
                     f"{slope:.2f} | |")
