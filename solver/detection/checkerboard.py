@@ -58,10 +58,11 @@ def _find_sb(img: np.ndarray, size: tuple[int, int], accuracy: bool,
 
 def _find_classic(img: np.ndarray, size: tuple[int, int]) -> np.ndarray | None:
     """The classic detector's corners in ``img`` (N, 2) px, or None. On a large image it looks
-    at a half-size copy first (its quick gate, then the detection: 1.7 ms against 3.9 ms at
+    at a half-size copy only (its quick gate, then the detection: 1.7 ms against 3.9 ms at
     full size on 1280x720); the corners it finds there (scaled back, ~0.5 px) are a start the
-    sub-pixel refinement converges from. When the gate passes but the half-size detection
-    fails (a small, far board), the full-size image is tried."""
+    sub-pixel refinement converges from. The full-size image is not tried: there the classic
+    detector takes ~3 s to give up on a board cut by the image edge (the gate passes on the
+    visible part), and a board too small for the half-size copy is the sector-based stage's."""
     if min(img.shape[:2]) < GATE_MIN_SIDE_PX:
         if not cv2.checkChessboard(img, size):
             return None
@@ -71,7 +72,7 @@ def _find_classic(img: np.ndarray, size: tuple[int, int]) -> np.ndarray | None:
         return None
     found = _classic(small, size)
     # a half-size pixel (i, j) covers full-size pixels 2i..2i+1: centre 2i + 0.5
-    return 2.0 * found + 0.5 if found is not None else _classic(img, size)
+    return 2.0 * found + 0.5 if found is not None else None
 
 
 def _classic(img: np.ndarray, size: tuple[int, int]) -> np.ndarray | None:
