@@ -82,7 +82,9 @@ class CaptureSettings:
 
 @dataclass
 class CaptureOutcome:
-    """What a run did: frames stored, poses skipped (plan index, reason), how it ended."""
+    """What a run did: frames stored, poses skipped (plan index, reason), how it ended:
+    ``ended`` "completed" (every planned pose done) or "stopped early" (the stop rule ended it:
+    ``stop_message`` says why, e.g. the uncertainty target met or the frame budget spent)."""
 
     frames: list[FrameRecord] = field(default_factory=list)
     skipped: list[tuple[int, str]] = field(default_factory=list)
@@ -148,7 +150,7 @@ class CaptureEngine:
                 if stop_rule is not None:
                     reason = stop_rule(self.writer.frames)
                     if reason:
-                        outcome.ended, outcome.stop_message = "target met", reason
+                        outcome.ended, outcome.stop_message = "stopped early", reason
                         break
                 k = choose_next(remaining, self.writer.frames) if choose_next else 0
                 pose = remaining.pop(k)

@@ -46,7 +46,7 @@ def test_adaptive_stop_meets_its_target(sim_scene, tmp_path):
     target = StopTarget(translation_mm=0.12, rotation_deg=0.012, min_frames=8, max_frames=25)
     session = _session(sim_scene, tmp_path / "s", arm, camera, target)
     outcome = session.run(sim_scene.cfg.robot.start_pose, _always_yes)
-    assert outcome.ended == "target met", outcome.stop_message
+    assert outcome.ended == "stopped early", outcome.stop_message
     estimate = session.controller.estimate
     assert estimate.translation_std_mm.max() <= 0.12
     assert estimate.rotation_std_deg.max() <= 0.012
@@ -77,7 +77,7 @@ def test_on_a_real_arm_the_stop_says_more_frames_will_not_help(sim_scene, tmp_pa
     session = _session(sim_scene, tmp_path / "s", arm, camera, target)
     outcome = session.run(sim_scene.cfg.robot.start_pose, _always_yes)
     n = len(load_session(tmp_path / "s").frames)
-    assert outcome.ended == "target met"
+    assert outcome.ended == "stopped early"
     assert ("more frames will not help" in outcome.stop_message and n >= FLOOR_STOP_MIN_FRAMES) \
         or ("budget" in outcome.stop_message and n == 30), outcome.stop_message
     e = session.controller.estimate
@@ -122,5 +122,5 @@ def test_interrupted_guided_session_resumes_from_its_saved_plan(sim_scene, tmp_p
     indices = [f.plan_index for f in final.frames]
     assert indices[:len(before)] == before, "frames stored before the interrupt were kept"
     assert len(indices) == len(set(indices)), "no pose was captured twice"
-    assert len(final.frames) == 9 and outcome.ended == "target met"
+    assert len(final.frames) == 9 and outcome.ended == "stopped early"
     assert "budget" in outcome.stop_message
