@@ -1,8 +1,7 @@
 """How accurate is the calibration? Bootstrap over frames and the Jacobian covariance.
 
-Both measure SAMPLING error: the spread the answer would have if the same cell were calibrated
-again with new corner noise and new robot pose noise. Neither measures bias from a wrong model
-(wrong intrinsics, a flexing mount, a systematic robot error); held-out validation does.
+Both measure sampling error (corner and robot pose noise) plus the arm's common-mode floor
+(:mod:`armcal.solver.arm_floor`); neither sees other model bias (a flexing mount): validation does.
 
 Per-axis numbers: translation std (mm) along the axes of the transform's parent frame (the first
 subscript: base for ``T_base_camera``, tcp for ``T_tcp_board``), rotation std (deg) of the
@@ -30,10 +29,11 @@ from scipy.spatial.transform import Rotation
 
 from armcal.core.errors import ArmcalError, DegenerateDataError
 from armcal.core.frames import Setup
+from armcal.solver.arm_floor import floor_covariance, parent_frame_of
+from armcal.solver.arm_floor import floor_of as _floor_of
 from armcal.solver.bootstrap_linear import one_step_resamples
 from armcal.solver.lsq import fit, fit_trimmed, free_indices
 from armcal.solver.observability import check_problem
-from armcal.solver.priors import robot_preset
 from armcal.solver.problem import CalibrationProblem
 from armcal.solver.refine import build_layout
 from armcal.solver.residuals import left_jacobian, start_vector
@@ -104,10 +104,6 @@ class Uncertainty:
     floor: tuple[float, float] | None = None
 
 
-def _parent(name: str) -> str:
-    return name.split("_")[1]
-
-
 def monte_carlo_matrix_std(params6: np.ndarray, cov6: np.ndarray, n: int,
                            rng: np.random.Generator) -> np.ndarray:
     """(4, 4) elementwise std of ``T(p)`` for ``p ~ N(params6, cov6)``, ``p = [t, rotvec]``."""
@@ -139,33 +135,6 @@ def _core(x: np.ndarray, k: float = OUTLYING_SD) -> np.ndarray:
     return np.all(np.abs(x - med)[:, ok] <= k * mad[ok], axis=1)
 
 
-def _floor_of(result: CalibrationResult) -> tuple[float, float] | None:
-    """The arm's common-mode error floor (m, rad per axis), robust cost only.
-
-    Kinematic errors are smooth in the pose: nearby poses share most of them, the data cannot
-    see that shared part, and it moves the calibration with it. Its size is not measurable, so
-    the floor is the larger of the arm preset's absolute accuracy and the level the frames show,
-    in so far as the frames show an error beyond the arm's repeatability: weight
-    ``w = clip((sigma / repeatability - 2) / 2, 0, 1)`` (0 for an arm that performs within twice
-    its repeatability, as a kinematically calibrated one or an exact simulation does: the
-    estimate of sigma scatters by about 25 % with 12-20 frames; 1 from four times it) between
-    ``sqrt(sigma^2 - repeatability^2)`` and ``max(sigma, preset)``."""
-    if result.robot_sigma_translation_m is not None:
-        level = (result.robot_sigma_translation_m, result.robot_sigma_rotation_rad)
-    elif result.arm_level is not None:
-        level = result.arm_level
-    else:
-        return None
-    preset = robot_preset(result.options.robot_model)
-    out = []
-    for sigma, rep, absolute in ((level[0], preset.repeatability_m, preset.translation_m),
-                                 (level[1], preset.repeatability_rad, preset.rotation_rad)):
-        w = float(np.clip((sigma / rep - 2.0) / 2.0, 0.0, 1.0))
-        beyond = float(np.sqrt(max(sigma ** 2 - rep ** 2, 0.0)))
-        out.append((1 - w) * beyond + w * max(sigma, absolute))
-    return out[0], out[1]
-
-
 def _measures(base: str, floor: tuple[float, float] | None, cost: str) -> str:
     if floor is None:
         return base + f"; the {cost} cost takes the robot poses as exact"
@@ -179,40 +148,17 @@ def _measures(base: str, floor: tuple[float, float] | None, cost: str) -> str:
             f"{np.degrees(floor[1]):.3g} deg per axis: the arm's kinematic error is smooth in "
             "the pose and shared by nearby poses, so part of it moves the calibration with it "
             "and no data from this arm can see it; taken as the larger of its preset accuracy "
-            "and the level the frames show, and turned about the work area, so that a camera "
-            "far from it inherits the arm's angular error times the distance)")
-
-
-def floor_covariance(params13: np.ndarray, setup, floor: tuple[float, float],
-                     tcp_centre: np.ndarray | None) -> np.ndarray:
-    """(13, 13) covariance that a common-mode arm error of ``floor`` (m, rad per axis) adds to
-    the two transforms (small-angle axes of :func:`_summarise`).
-
-    The shared error acts as a small rigid motion of the frame each transform is expressed in,
-    about the place the arm worked: for a transform in the base frame, the mean tool position
-    of the frames (``tcp_centre``, (3,) m); for one in the tcp frame, the TCP itself. A point
-    ``d`` from that pivot moves by ``delta_t + delta_phi x d``: translation covariance
-    ``sigma_t^2 I + sigma_r^2 (|d|^2 I - d d^T)``, rotation ``sigma_r^2 I``; a camera a metre from
-    the work area thus inherits the arm's angular error times a metre."""
-    st, sr = floor
-    add = np.zeros((13, 13))
-    for name, sl in zip(Setup(setup).transform_names, (slice(0, 6), slice(6, 12)), strict=True):
-        t = np.asarray(params13[sl][:3], float)
-        pivot = np.zeros(3) if _parent(name) == "tcp" or tcp_centre is None \
-            else np.asarray(tcp_centre, float)
-        d = t - pivot
-        block = np.zeros((6, 6))
-        block[:3, :3] = st ** 2 * np.eye(3) + sr ** 2 * (d @ d * np.eye(3) - np.outer(d, d))
-        block[3:, 3:] = sr ** 2 * np.eye(3)
-        add[sl, sl] = block
-    return add
+            "and the level the frames show, its angle at least its position part over the work "
+            "area's distance from the base (joint offsets turn what they move), and turned "
+            "about the work area, so that a camera far from it inherits the arm's angular error "
+            "times the distance)")
 
 
 def _summarise(method, measures, setup, params13, samples13, cov_param, n_mc, rng,
                floor=None, tcp_centre=None, **kw):
     """Build :class:`Uncertainty` from (13,) params and either (B, 13) samples (bootstrap) or
     a (13, 13) parameter covariance (jacobian); the arm's common-mode ``floor`` (m, rad per
-    axis) is added to both transforms (:func:`floor_covariance`)."""
+    axis) is added to both transforms (:func:`armcal.solver.arm_floor.floor_covariance`)."""
     if samples13 is not None:
         s = samples13.copy()
         s[:, 3:6] = _unwrap(s[:, 3:6], params13[3:6])
@@ -237,7 +183,7 @@ def _summarise(method, measures, setup, params13, samples13, cov_param, n_mc, rn
     for name, sl in zip(Setup(setup).transform_names, (slice(0, 6), slice(6, 12)), strict=True):
         d = np.sqrt(np.maximum(np.diag(cov_axes)[sl], 0.0))
         mc = monte_carlo_matrix_std(params13[sl], cov_param[sl, sl], n_mc, rng)
-        out[name] = AxisStd(d[:3] * 1e3, np.rad2deg(d[3:]), _parent(name), mc)
+        out[name] = AxisStd(d[:3] * 1e3, np.rad2deg(d[3:]), parent_frame_of(name), mc)
     return Uncertainty(method, measures, out, float(np.sqrt(max(cov_axes[12, 12], 0.0)) * 1e3),
                        np.sqrt(np.maximum(np.diag(cov_param), 0.0)), cov_axes, floor=floor, **kw)
 

@@ -118,3 +118,25 @@ def test_std_matches_the_actual_error_spread_over_scenes():
         for sl in (slice(0, 3), slice(3, 6)):
             ratio = np.sqrt(np.mean(s[:, sl] ** 2) / np.mean(err[:, sl] ** 2))
             assert 0.7 < ratio < 1.4, ratio
+
+
+@pytest.mark.parametrize("centre, lever", [((0.6, 0.0, 0.0), 0.6), ((0.1, 0.05, 0.0), 0.3)])
+def test_the_floors_angle_follows_its_position_part_over_the_work_areas_distance(
+        solved_scene, centre, lever):
+    """An arm 2 mm off per axis whose frames show almost no rotation error (the AprilGrid sim
+    cell: 0.019 deg per frame, while the common-mode rotation over its poses was 0.2 deg and the
+    camera 6.4 of its old 1-sigma off): joint offsets turn what they move, so the floor's angle
+    is at least 2 mm over the distance from the base to the work area (at least 0.3 m), and
+    the camera's rotation std carries it."""
+    from dataclasses import replace
+
+    from armcal.solver import arm_floor
+
+    _, _, res = solved_scene(62, n_poses=12)
+    arm = replace(res, robot_sigma_translation_m=2e-3, robot_sigma_rotation_rad=1e-5,
+                  tcp_centre_m=np.array(centre))
+    floor_t, floor_r = arm_floor.floor_of(arm)
+    assert floor_t == pytest.approx(2e-3)
+    assert floor_r == pytest.approx(2e-3 / lever)
+    std_deg = jacobian_uncertainty(arm).transforms[res.setup.camera_transform].rotation_std_deg
+    assert np.all(std_deg >= np.degrees(2e-3 / lever))
