@@ -8,6 +8,8 @@ chooses real or simulated drivers.
 
 from __future__ import annotations
 
+import signal
+
 import typer
 
 from armcal.capture.cli import capture, check, demo, export, offline, report, solve, validate
@@ -57,7 +59,20 @@ def quiet_opencv() -> None:
         logging.setLogLevel(logging.LOG_LEVEL_SILENT)
 
 
+def interrupt_on_termination() -> None:
+    """SIGTERM (``kill``, a supervisor stopping armcal) and SIGHUP (the terminal window closed)
+    take the Ctrl-C path: the arm is stopped, the session closed with an ``interrupted`` record
+    and resumable, exit 130. A signal the caller ignores (``nohup``'s SIGHUP) stays ignored."""
+    def raise_interrupt(signum, frame):
+        raise KeyboardInterrupt(signal.Signals(signum).name)
+
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        if signal.getsignal(sig) is not signal.SIG_IGN:
+            signal.signal(sig, raise_interrupt)
+
+
 def main() -> None:
     """Console-script entry point."""
+    interrupt_on_termination()
     quiet_opencv()
     app(prog_name="armcal")

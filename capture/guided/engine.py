@@ -155,9 +155,10 @@ class CaptureEngine:
                 k = choose_next(remaining, self.writer.frames) if choose_next else 0
                 pose = remaining.pop(k)
                 self._do_pose(pose, outcome, total - len(remaining), total)
-        except KeyboardInterrupt:
+        except KeyboardInterrupt as exc:
             self._stop_arm()
-            self.writer.mark("close", "interrupted by the user (Ctrl-C)")
+            cause = exc.args[0] if exc.args and exc.args[0] else "Ctrl-C"  # or SIGTERM, SIGHUP
+            self.writer.mark("close", f"interrupted by the user ({cause})")
             raise
         except SessionAborted as exc:
             self._stop_arm()

@@ -11,9 +11,9 @@ Wire: frames of ``>I`` length + pickle. Request ``(rid, op, target, name, args, 
 ``target.name(*args)``), ``const`` (read ``module.Class.name``), ``drop`` (forget ``target``,
 disconnecting it) or ``exit``. ``threaded`` calls run in their own thread, so that a call
 waiting on the controller does not hold up the others. Reply ``(rid, True, value)`` or
-``(rid, False, (exception type name, message))``. The process ignores SIGINT (the terminal's
-Ctrl-C belongs to armcal, which still needs this process to stop the arm) and dies with its
-parent (``PR_SET_PDEATHSIG``).
+``(rid, False, (exception type name, message))``. The process ignores SIGINT, SIGTERM and SIGHUP
+(the terminal's Ctrl-C, a kill of the process group or a closed terminal belong to armcal, which
+may still need this process to stop the arm) and dies with its parent (``PR_SET_PDEATHSIG``).
 """
 
 from __future__ import annotations
@@ -111,7 +111,8 @@ class Host:
 
 
 def main(argv: list[str]) -> int:
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, signal.SIG_IGN)
     _die_with_parent(int(argv[2]) if len(argv) > 2 else os.getppid())
     sock = socket.socket(fileno=int(argv[1]))
     Host(sock).serve()

@@ -42,25 +42,37 @@ _KNOWN = (RuntimeError, ValueError, OSError, TypeError, KeyError, AttributeError
           ModuleNotFoundError)
 
 
+#: Signals that interrupt armcal (Ctrl-C; SIGTERM and SIGHUP when the CLI maps them to it).
+INTERRUPT_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
+
 @contextlib.contextmanager
 def sigint_deferred():
-    """Hold a Ctrl-C (SIGINT) that arrives inside the block until the block is done, then
-    deliver it as usual: a request frame is never torn, a reply chunk never dropped. Only the
-    main thread installs signal handlers; elsewhere this does nothing."""
+    """Hold a Ctrl-C (SIGINT), or a SIGTERM / SIGHUP that armcal handles, arriving inside the
+    block until the block is done, then deliver it as usual: a request frame is never torn, a
+    reply chunk never dropped. Only the main thread installs signal handlers; elsewhere this
+    does nothing."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
     held: list = []
-    previous = signal.signal(signal.SIGINT, lambda signum, frame: held.append(frame))
+    previous = {}
+    for sig in INTERRUPT_SIGNALS:
+        handler = signal.getsignal(sig)
+        if sig == signal.SIGINT or callable(handler):
+            previous[sig] = signal.signal(sig, lambda signum, frame: held.append((signum, frame)))
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     if held:
-        if callable(previous):
-            previous(signal.SIGINT, held[0])  # default_int_handler: KeyboardInterrupt
-        elif previous == signal.SIG_DFL:
-            os.kill(os.getpid(), signal.SIGINT)
+        signum, frame = held[0]
+        handler = previous[signum]
+        if callable(handler):
+            handler(signum, frame)  # default_int_handler: KeyboardInterrupt
+        elif handler == signal.SIG_DFL:
+            os.kill(os.getpid(), signum)
 
 
 class HostHung(LinkLostError):
