@@ -2,7 +2,8 @@
 
 A 10 x 7 square checkerboard has 9 x 6 inner corners. Given ``inner_corners: [10, 7]`` the full
 detector tries every variant on every frame before saying "not found" (minutes for a session);
-OpenCV's sector-based detector answers the same question for one frame in a tenth of a second.
+OpenCV's classic detector on a half-size copy answers the same question for one frame in a few
+milliseconds, its sector-based detector (tried when that fails) in a tenth of a second.
 :func:`off_by_one_size` asks it for the declared size and, when that fails, for one fewer (and
 one more) in each direction.
 """
@@ -14,6 +15,7 @@ import numpy as np
 
 from armcal.core.errors import InputError
 from armcal.solver.board import BoardSpec
+from armcal.solver.detection.checkerboard import find_classic
 
 
 def _grey(image: np.ndarray) -> np.ndarray:
@@ -23,7 +25,9 @@ def _grey(image: np.ndarray) -> np.ndarray:
 
 def _found(grey: np.ndarray, size: tuple[int, int]) -> bool:
     try:
-        ok, _ = cv2.findChessboardCornersSB(grey, size)
+        if find_classic(grey, size) is not None:  # ~2 ms on 1280x720 for a clear view
+            return True
+        ok, _ = cv2.findChessboardCornersSB(grey, size)  # ~70 ms
     except cv2.error:
         return False
     return bool(ok)

@@ -127,7 +127,9 @@ def _plain(value):
 
 def dump_yaml(data: dict) -> str:
     """YAML text of ``data`` (numpy values converted), keys in insertion order."""
-    return yaml.safe_dump(_plain(data), sort_keys=False, default_flow_style=None, width=100)
+    dumper = getattr(yaml, "CSafeDumper", yaml.SafeDumper)  # libyaml's: the same text, 4x faster
+    return yaml.dump(_plain(data), Dumper=dumper, sort_keys=False, default_flow_style=None,
+                     width=100)
 
 
 def save_yaml(path: Path, data: dict) -> None:

@@ -56,7 +56,7 @@ def _find_sb(img: np.ndarray, size: tuple[int, int], accuracy: bool,
     return corners.reshape(-1, 2).astype(np.float64) if ok and corners is not None else None
 
 
-def _find_classic(img: np.ndarray, size: tuple[int, int]) -> np.ndarray | None:
+def find_classic(img: np.ndarray, size: tuple[int, int]) -> np.ndarray | None:
     """The classic detector's corners in ``img`` (N, 2) px, or None. On a large image it looks
     at a half-size copy only (its quick gate, then the detection: 1.7 ms against 3.9 ms at
     full size on 1280x720); the corners it finds there (scaled back, ~0.5 px) are a start the
@@ -154,7 +154,7 @@ def find_checkerboard(grey: np.ndarray, board: BoardSpec, settings: DetectorSett
     if settings.use_sb:
         stages.append(("sb", lambda im: _find_sb(im, size, settings.sb_accuracy)))
     if settings.use_classic:
-        stages.append(("classic", lambda im: _find_classic(im, size)))
+        stages.append(("classic", lambda im: find_classic(im, size)))
     # The cheaper detector first: the classic one on small boards (~10 ms on a 1280x720 frame
     # against ~150 ms), the sector-based one on large boards, where the classic one is the slow
     # one (0.3-0.7 s at 150-300 corners). The saddle refinement converges to the same corners
