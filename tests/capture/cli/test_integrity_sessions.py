@@ -168,7 +168,8 @@ def test_a_damaged_frame_is_exit_2_naming_it_never_a_cached_detection(rendered_s
     assert code == 2, output
     line = first_error(output)
     assert "records.jsonl line 5: image frames/f0005.png of frame f0005" in line
-    assert "54" not in output                                # no "54 corners" from the cache
+    # no detection from the cache: no per-frame table, no corner counts (a path may hold "54")
+    assert "corners" not in output and "f0005 │" not in output
 
 
 def test_a_frame_changed_after_loading_is_never_detected_or_cached(rendered_session, tmp_path):
