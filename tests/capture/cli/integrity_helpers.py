@@ -75,3 +75,9 @@ def write_csv(path: Path, rows: list[str], header: str = HEADER) -> Path:
 def import_into(exported: Path, out: Path, poses: str = "poses.csv", board: str = "board.yaml"):
     return run("import", exported / "images", "--poses", exported / poses, "--board",
                exported / board, "--out", out)
+
+
+def copy_session(session: Path, to: Path) -> Path:
+    """A copy of a session folder without its calibration and report."""
+    return shutil.copytree(session, to, ignore=shutil.ignore_patterns("calibration.yaml",
+                                                                     "report"))
