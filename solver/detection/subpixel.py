@@ -7,10 +7,26 @@ levels): saddle 0.011 px, cv2.cornerSubPix 0.022 px, the sector-based detector's
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import cv2
 import numpy as np
 
 from armcal.solver.detection.types import DetectorSettings
+
+
+@lru_cache(maxsize=64)
+def _saddle_fit(h: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The sampling offsets dx, dy ((2h+1)^2,) of a half-window ``h`` and the (5, M) matrix that
+    turns the samples into the weighted quadratic fit's a, b, c, d, e (read-only, shared)."""
+    r = np.arange(-h, h + 1, dtype=np.float64)
+    dx, dy = (g.ravel() for g in np.meshgrid(r, r))
+    w = np.exp(-(dx ** 2 + dy ** 2) / (2.0 * (0.5 * h) ** 2))
+    A = np.stack([dx * dx, dx * dy, dy * dy, dx, dy, np.ones_like(dx)], axis=1)
+    fit = np.linalg.solve(A.T @ (A * w[:, None]), (A * w[:, None]).T)[:5].copy()  # (5, M)
+    for x in (dx, dy, fit):
+        x.setflags(write=False)
+    return dx, dy, fit
 
 
 def saddle_refine(grey: np.ndarray, corners_px: np.ndarray, half_window: np.ndarray,
@@ -32,17 +48,23 @@ def saddle_refine(grey: np.ndarray, corners_px: np.ndarray, half_window: np.ndar
         (N, 2) float64 refined corners; a corner whose fit is not a saddle, or that drifts more
         than h / 2 from its start, keeps its initial position.
     """
-    img = np.asarray(grey, dtype=np.float32)
     start = np.asarray(corners_px, dtype=np.float64).reshape(-1, 2)
     out = start.copy()
     half_window = np.asarray(half_window, dtype=int).reshape(-1)
+    if start.shape[0] == 0:
+        return out
+    # Only the part of the image the windows can reach (a corner moves at most 1 px per step),
+    # in float: the samples and their edge replication are those of the whole image, at a
+    # fraction of the conversion's cost (0.23 ms for 1280x720).
+    reach = int(half_window.max()) + max_iter + 2
+    h_img, w_img = grey.shape[:2]
+    x0, y0 = np.maximum(np.floor(start.min(axis=0)).astype(int) - reach, 0)
+    x1, y1 = np.minimum(np.ceil(start.max(axis=0)).astype(int) + reach + 1, [w_img, h_img])
+    img = np.asarray(grey[y0:y1, x0:x1], dtype=np.float32)
+    start = start - (x0, y0)
     for h in np.unique(half_window):
         sel = np.flatnonzero(half_window == h)
-        r = np.arange(-h, h + 1, dtype=np.float64)
-        dx, dy = (g.ravel() for g in np.meshgrid(r, r))
-        w = np.exp(-(dx ** 2 + dy ** 2) / (2.0 * (0.5 * h) ** 2))
-        A = np.stack([dx * dx, dx * dy, dy * dy, dx, dy, np.ones_like(dx)], axis=1)
-        fit = np.linalg.solve(A.T @ (A * w[:, None]), (A * w[:, None]).T)  # (6, M)
+        dx, dy, fit = _saddle_fit(int(h))
         c = start[sel].copy()
         active = np.ones(sel.size, bool)       # still a saddle
         moving = np.ones(sel.size, bool)       # last step above eps: iterate it again
@@ -53,7 +75,7 @@ def saddle_refine(grey: np.ndarray, corners_px: np.ndarray, half_window: np.ndar
             mx = (c[k, :1] + dx[None, :]).astype(np.float32)
             my = (c[k, 1:] + dy[None, :]).astype(np.float32)
             patch = cv2.remap(img, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-            a, b, cq, d, e = (patch.astype(np.float64) @ fit.T)[:, :5].T
+            a, b, cq, d, e = (patch.astype(np.float64) @ fit.T).T
             det = 4.0 * a * cq - b * b
             with np.errstate(divide="ignore", invalid="ignore"):
                 step = np.stack([(b * e - 2.0 * cq * d) / det, (b * d - 2.0 * a * e) / det], 1)
@@ -65,7 +87,7 @@ def saddle_refine(grey: np.ndarray, corners_px: np.ndarray, half_window: np.ndar
             moving[k] = np.any(np.abs(step) > eps, axis=1)
         drifted = np.linalg.norm(c - start[sel], axis=1) > 0.5 * h
         c[drifted | ~active] = start[sel][drifted | ~active]
-        out[sel] = c
+        out[sel] = c + (x0, y0)
     return out
 
 

@@ -16,7 +16,7 @@ import numpy as np
 from armcal.core.errors import InputError
 
 #: Bumped whenever the detection algorithm changes results, so cached detections are redone.
-DETECTOR_VERSION = 5
+DETECTOR_VERSION = 6
 #: Refinement choices and the suffix they add to ``Detection.method``.
 REFINERS = {"saddle": "+saddle", "cornersubpix": "+subpix", "none": ""}
 
