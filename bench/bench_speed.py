@@ -144,24 +144,34 @@ def detection_table(folder: Path, truth_px: list[np.ndarray], n: int = 25) -> li
 
     images = [cv2.imread(str(folder / "images" / f"{i:04d}.png"), cv2.IMREAD_GRAYSCALE)
               for i in range(n)]
-    rows = []
-    for name, run in (("armcal cascade (default)",
-                       lambda im: _detection_of(detect_board(im, CFG.board))),
-                      ("classic + cornerSubPix", _classic)):
+    runs = (("armcal cascade (default)", lambda im: _detection_of(detect_board(im, CFG.board))),
+            ("classic + cornerSubPix", _classic))
+    for _, run in runs:
         for im in images[:3]:
             run(im)                                    # warm-up
-        times, errors, found = [], [], 0
-        for im, truth in zip(images, truth_px, strict=False):
-            t = time.perf_counter()
-            px = run(im)
-            times.append(time.perf_counter() - t)
+    # the two detectors interleaved frame by frame, 3 rounds: a drift in the machine's speed
+    # (load, clock) touches both alike
+    times = {name: [] for name, _ in runs}
+    results = {name: [] for name, _ in runs}
+    for round_ in range(3):
+        for im in images:
+            for name, run in runs:
+                t = time.perf_counter()
+                px = run(im)
+                times[name].append(time.perf_counter() - t)
+                if round_ == 0:
+                    results[name].append(px)
+    rows = []
+    for name, _ in runs:
+        errors, found = [], 0
+        for px, truth in zip(results[name], truth_px, strict=False):
             if px is not None:
                 found += 1
                 # the classic detector's corner order may start at either end of the board
                 errors.append(min(px - truth, px[::-1] - truth,
                                   key=lambda e: float(np.sum(e ** 2))))
         e = np.concatenate(errors)
-        rows.append(f"| {name} | {statistics.median(times) * 1e3:.1f} | "
+        rows.append(f"| {name} | {statistics.median(times[name]) * 1e3:.1f} | "
                     f"{np.sqrt(np.mean(e ** 2)):.4f} | {np.abs(e).max():.3f} | {found}/{n} |")
     return rows
 

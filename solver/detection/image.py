@@ -76,13 +76,12 @@ class Variants:
 
 
 def precheck(grey: np.ndarray, settings: DetectorSettings) -> str:
-    """Reason to reject the image before searching ("" when it may hold a board). Judged on
-    every 4th pixel each way (the statistics of a whole image, 16 times cheaper)."""
-    grey = grey[::4, ::4]
-    mean = float(grey.mean())
+    """Reason to reject the image before searching ("" when it may hold a board), from the
+    image's mean and standard deviation (OpenCV's: 0.07 ms for 1280x720)."""
+    m, sd = cv2.meanStdDev(grey)
+    mean, std = float(m[0, 0]), float(sd[0, 0])
     if mean < settings.min_mean_grey:
         return f"image too dark (mean {mean:.0f} grey levels, need >= {settings.min_mean_grey:g})"
-    std = float(grey.std())
     if std < settings.min_grey_std:
         return (f"image is blank (grey-level standard deviation {std:.1f}, "
                 f"need >= {settings.min_grey_std:g})")
