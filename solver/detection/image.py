@@ -42,9 +42,10 @@ def sharpness_of(grey: np.ndarray, corners_px: np.ndarray | None = None) -> floa
     hull = cv2.convexHull((pts - [x0, y0]).reshape(-1, 1, 2))
     mask = np.zeros(crop.shape, np.uint8)
     cv2.fillConvexPoly(mask, hull, 1)
-    values = lap[mask.astype(bool)]
-    return float(values.var()) if values.size > 1 else float(
-        cv2.Laplacian(grey, cv2.CV_64F).var())
+    if cv2.countNonZero(mask) < 2:
+        return float(cv2.Laplacian(grey, cv2.CV_64F).var())
+    _, sd = cv2.meanStdDev(lap, mask=mask)  # the variance over the hull, without a copy
+    return float(sd[0, 0]) ** 2
 
 
 class Variants:
