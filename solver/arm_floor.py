@@ -60,7 +60,7 @@ def floor_of(result: CalibrationResult) -> tuple[float, float] | None:
 def floor_covariance(params13: np.ndarray, setup, floor: tuple[float, float],
                      tcp_centre: np.ndarray | None) -> np.ndarray:
     """(13, 13) covariance that a common-mode arm error of ``floor`` (m, rad per axis) adds to
-    the two transforms (small-angle axes of :func:`_summarise`).
+    the two transforms (the small-angle axes of :mod:`armcal.solver.uncertainty`).
 
     The shared error acts as a small rigid motion of the frame each transform is expressed in,
     about the place the arm worked: for a transform in the base frame, the mean tool position
