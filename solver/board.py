@@ -19,7 +19,13 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from armcal.core.errors import InputError
-from armcal.solver.targets import TAG_TYPES, parse_tag_board, tag_board_dict, tag_corners
+from armcal.solver.targets import (
+    TAG_TYPES,
+    length,
+    parse_tag_board,
+    tag_board_dict,
+    tag_corners,
+)
 from armcal.solver.targets_kalibr import board_dict_from_kalibr
 
 ARUCO_DICTIONARIES = (
@@ -139,18 +145,6 @@ def _int_pair(value, key: str, where: str) -> tuple[int, int]:
     return int(value[0]), int(value[1])
 
 
-def _positive_length(value, key: str, where: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise InputError(f"{where}: '{key}' must be a number in metres, got {value!r}")
-    v = float(value)
-    if not np.isfinite(v) or v <= 0:
-        raise InputError(f"{where}: '{key}' must be a positive length in metres, got {value!r}")
-    if v > 1.0:
-        raise InputError(f"{where}: '{key}' = {value!r} looks like millimetres; "
-                         "board sizes are in metres (e.g. 0.025)")
-    return v
-
-
 def _tolerance(value, where: str) -> float | None:
     if value is None:
         return None
@@ -177,7 +171,7 @@ def board_from_dict(data, where: str = "board") -> BoardSpec:
         raise InputError(f"{where}: 'type' must be one of checkerboard, charuco, "
                          f"{', '.join(TAG_TYPES)} (or a Kalibr target file with "
                          f"'target_type'), got {kind!r}")
-    square = _positive_length(data.get("square_size"), "square_size", where)
+    square = length(data.get("square_size"), "square_size", where)
     tolerance = _tolerance(data.get("square_size_tolerance"), where)
     if kind == "checkerboard":
         if "inner_corners" not in data:
@@ -188,7 +182,7 @@ def board_from_dict(data, where: str = "board") -> BoardSpec:
         if key not in data:
             raise InputError(f"{where}: charuco board needs '{key}'")
     squares = _int_pair(data["squares"], "squares", where)
-    marker = _positive_length(data["marker_size"], "marker_size", where)
+    marker = length(data["marker_size"], "marker_size", where)
     if marker >= square:
         raise InputError(f"{where}: marker_size {marker} must be smaller than square_size {square}")
     dictionary = data["dictionary"]
