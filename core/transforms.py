@@ -9,9 +9,14 @@ quaternions ``(x, y, z, w)`` are converted here and only at the edges.
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from armcal.core.errors import InputError
+from armcal.core.rotations import (
+    matrix_from_quaternion,
+    matrix_from_rotvec,
+    quaternion_from_matrix,
+    rotvec_from_matrix,
+)
 
 
 def make_T(R: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -37,12 +42,12 @@ def invert_T(T: np.ndarray) -> np.ndarray:
 
 def T_from_rotvec(rotvec: np.ndarray, t: np.ndarray) -> np.ndarray:
     """(4, 4) transform from a (3,) rotation vector (rad) and a (3,) translation (m)."""
-    return make_T(Rotation.from_rotvec(np.asarray(rotvec, dtype=float)).as_matrix(), t)
+    return make_T(matrix_from_rotvec(np.asarray(rotvec, dtype=float).reshape(3)), t)
 
 
 def rotvec_of(T: np.ndarray) -> np.ndarray:
     """(3,) rotation vector (axis * angle, rad, angle in [0, pi]) of a (4, 4) transform."""
-    return Rotation.from_matrix(np.asarray(T, dtype=float)[:3, :3]).as_rotvec()
+    return rotvec_from_matrix(np.asarray(T, dtype=float)[:3, :3])
 
 
 def T_from_ur_pose(pose: np.ndarray) -> np.ndarray:
@@ -59,13 +64,12 @@ def ur_pose_of(T: np.ndarray) -> np.ndarray:
 
 def T_from_quaternion(q_xyzw: np.ndarray, t: np.ndarray) -> np.ndarray:
     """(4, 4) transform from a Hamilton unit quaternion ``(x, y, z, w)`` and translation (m)."""
-    return make_T(Rotation.from_quat(np.asarray(q_xyzw, dtype=float)).as_matrix(), t)
+    return make_T(matrix_from_quaternion(np.asarray(q_xyzw, dtype=float).reshape(4)), t)
 
 
 def quaternion_of(T: np.ndarray) -> np.ndarray:
     """Hamilton unit quaternion ``(x, y, z, w)`` of a (4, 4) transform, with w >= 0."""
-    q = Rotation.from_matrix(np.asarray(T, dtype=float)[:3, :3]).as_quat()
-    return q if q[3] >= 0 else -q
+    return quaternion_from_matrix(np.asarray(T, dtype=float)[:3, :3])
 
 
 def params_of(T: np.ndarray) -> np.ndarray:

@@ -30,21 +30,12 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.spatial.transform import Rotation
 
+from armcal.core.rotations import hat
 from armcal.core.transforms import invert_T, make_T
 from armcal.solver.camera_model import Intrinsics
 from armcal.solver.problem import CalibrationProblem
 
 N_GLOBAL = 13
-
-
-def hat(v: np.ndarray) -> np.ndarray:
-    """(..., 3, 3) skew matrices ``[v]_x`` of (..., 3) vectors."""
-    v = np.asarray(v, dtype=float)
-    out = np.zeros(v.shape[:-1] + (3, 3))
-    out[..., 0, 1], out[..., 0, 2] = -v[..., 2], v[..., 1]
-    out[..., 1, 0], out[..., 1, 2] = v[..., 2], -v[..., 0]
-    out[..., 2, 0], out[..., 2, 1] = -v[..., 1], v[..., 0]
-    return out
 
 
 def right_jacobian(r: np.ndarray) -> np.ndarray:

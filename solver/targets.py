@@ -32,9 +32,9 @@ How each kind is printed:
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from armcal.core.errors import InputError
+from armcal.core.rotations import matrix_from_rotvec
 
 TAG_TYPES = ("apriltag", "aprilgrid", "aruco_grid")
 #: AprilTag family -> (OpenCV dictionary, code bits per side, number of ids).
@@ -82,7 +82,7 @@ def tag_corners(kind: str, inner_corners: tuple[int, int], square_size: float,
     local = np.array([[-h, -h, 0.0], [h, -h, 0.0], [h, h, 0.0], [-h, h, 0.0]])
     if kind == "apriltag" and tag_poses is not None:
         poses = np.asarray(tag_poses, dtype=float).reshape(-1, 6)
-        R = Rotation.from_rotvec(poses[:, 3:]).as_matrix()
+        R = matrix_from_rotvec(poses[:, 3:])
         pts = np.einsum("tij,cj->tci", R, local) + poses[:, None, :3]
         return pts.reshape(-1, 3)
     cols, rows = inner_corners

@@ -17,10 +17,6 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
-import signal
-import sys
-import threading
-import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 
@@ -29,6 +25,7 @@ from scipy.spatial.transform import Rotation
 
 from armcal.core.errors import ArmcalError, DegenerateDataError
 from armcal.core.frames import Setup
+from armcal.core.workers import exit_with_parent
 from armcal.solver.arm_floor import floor_covariance, parent_frame_of
 from armcal.solver.arm_floor import floor_of as _floor_of
 from armcal.solver.bootstrap_linear import one_step_resamples
@@ -203,29 +200,6 @@ def jacobian_uncertainty(result: CalibrationResult, n_monte_carlo: int = 4000,
 # --- bootstrap ----------------------------------------------------------------------------
 
 _WORKER: dict = {}
-
-
-def exit_with_parent(parent_pid: int) -> None:
-    """Make this worker process end when its parent ``parent_pid`` ends, however it ends (a
-    SIGKILLed solve must not leave workers computing): the kernel's parent-death signal on
-    Linux, and a watchdog thread that polls the parent everywhere."""
-    if sys.platform.startswith("linux"):
-        try:
-            import ctypes
-
-            ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
-        except (OSError, AttributeError):
-            pass
-    if os.getppid() != parent_pid:  # the parent died before the signal was armed
-        os._exit(1)
-
-    def watch() -> None:
-        while True:
-            time.sleep(0.5)
-            if os.getppid() != parent_pid:
-                os._exit(1)
-
-    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
 
 
 def _init_worker(problem: CalibrationProblem, result: CalibrationResult,

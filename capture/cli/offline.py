@@ -9,6 +9,7 @@ from rich.table import Table
 from rich.text import Text
 
 from armcal.capture.cli.terminal import TerminalUI, console, handle_errors, say
+from armcal.capture.store.records import frame_id_for
 from armcal.core.errors import InputError
 
 
@@ -36,6 +37,15 @@ def import_cmd(
         ui.warn(message)
     say(f"imported {summary.n_frames} frames ({summary.image_size[0]}x{summary.image_size[1]}, "
         f"{setup}) into {summary.session_path}")
+    missed = [k for k, (_, det) in enumerate(summary.inspections) if not det.get("found")]
+    if summary.inspections:
+        say(f"board found in {len(summary.inspections) - len(missed)} of "
+            f"{len(summary.inspections)} frames (detections cached for solve)")
+    if missed:
+        shown = ", ".join(frame_id_for(k + 1) for k in missed[:10])
+        ui.warn(f"no board detected in {len(missed)} frame(s): {shown}"
+                f"{' ...' if len(missed) > 10 else ''}; `armcal detect {summary.session_path}` "
+                "shows why")
 
 
 @handle_errors

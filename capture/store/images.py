@@ -95,12 +95,37 @@ def decode_image(data: bytes, where: str, name: str = "",
     return image
 
 
+def area_mean(grey: np.ndarray, width: int, height: int) -> np.ndarray:
+    """(height, width) float64 means of a (H, W) image over a ``width`` x ``height`` grid of
+    equal cells (fractional pixels weighted by their share): what ``cv2.resize`` with
+    ``INTER_AREA`` computes, from the image's integral (0.4 ms for 1280x720 against 1.7 ms:
+    the integral of a pixel-wise constant picture is exactly bilinear between pixel corners).
+    Rounded to 1e-6 grey levels, so that cells equal in exact arithmetic compare equal."""
+    H, W = grey.shape[:2]
+    if W < width or H < height:   # enlarging: INTER_AREA interpolates instead
+        return cv2.resize(grey.astype(np.float32), (width, height),
+                          interpolation=cv2.INTER_AREA).astype(np.float64)
+    integral = cv2.integral(np.ascontiguousarray(grey), sdepth=cv2.CV_64F)   # (H + 1, W + 1)
+
+    def corners(n: int, size: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        at = np.linspace(0.0, size, n + 1)
+        lo = np.minimum(np.floor(at).astype(int), size - 1)
+        return lo, lo + 1, at - lo
+
+    y0, y1, fy = corners(height, H)
+    x0, x1, fx = corners(width, W)
+    rows = integral[y0] * (1.0 - fy)[:, None] + integral[y1] * fy[:, None]
+    F = rows[:, x0] * (1.0 - fx) + rows[:, x1] * fx                     # (height+1, width+1)
+    sums = F[1:, 1:] - F[:-1, 1:] - F[1:, :-1] + F[:-1, :-1]
+    return np.round(sums / ((W / width) * (H / height)), 6)
+
+
 def fingerprint(image: np.ndarray) -> tuple[str, str]:
     """(sha256 of the pixels with their shape, 64-bit difference hash as 16 hex digits)."""
     image = np.ascontiguousarray(image)
     digest = hashlib.sha256(f"{image.shape}|{image.dtype}|".encode() + image.tobytes())
     grey = image if image.ndim == 2 else cv2.cvtColor(image[..., :3], cv2.COLOR_BGR2GRAY)
-    small = cv2.resize(grey.astype(np.float32), (9, 8), interpolation=cv2.INTER_AREA)
+    small = area_mean(grey, 9, 8)
     bits = (small[:, 1:] > small[:, :-1]).ravel()
     value = int("".join("1" if b else "0" for b in bits), 2)
     return digest.hexdigest(), f"{value:016x}"

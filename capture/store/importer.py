@@ -10,10 +10,15 @@ nothing behind.
 
 from __future__ import annotations
 
+import itertools
 import os
 import re
 import shutil
+import signal
 import tempfile
+from collections import deque
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -32,6 +37,7 @@ from armcal.capture.store.session import (
 from armcal.capture.store.verify import resolve_inside
 from armcal.core.errors import InputError
 from armcal.core.frames import Setup
+from armcal.core.workers import exit_with_parent
 from armcal.solver.board import BoardSpec
 from armcal.solver.camera_model import Intrinsics
 
@@ -63,6 +69,8 @@ class ImportSummary:
     image_size: tuple[int, int]
     pose_format: str
     warnings: tuple[str, ...] = ()
+    #: (image sha256, what ``inspect`` returned) per frame, in frame order (empty without it)
+    inspections: tuple[tuple[str, dict], ...] = ()
 
 
 def pair_images(images_dir: Path, poses_path: Path, entries: list[PoseEntry],
@@ -123,6 +131,54 @@ def _read_image_bytes(path: Path, where: str) -> tuple[bytes, tuple[int, int], n
     return encode_png(image), size, image
 
 
+#: Called on a frame's decoded pixels in the worker that decoded it (must be picklable).
+Inspect = Callable[[np.ndarray], dict]
+
+
+def _load_frame(job: tuple) -> tuple[bytes, tuple[int, int], str, dict | None]:
+    """(PNG bytes, (width, height), sha256, inspection) of one image file: the one decode."""
+    path, where, inspect = job
+    data, size, pixels = _read_image_bytes(path, where)
+    return data, size, image_sha256(data), inspect(pixels) if inspect is not None else None
+
+
+def _init_worker(parent_pid: int) -> None:
+    exit_with_parent(parent_pid)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the importing process's to handle
+
+
+class _FrameLoader:
+    """:func:`_load_frame` over ``jobs`` in order, in ``workers`` processes, at most
+    ``2 * workers`` frames ahead of the consumer (so a slow disk write never piles decoded
+    frames up in memory). One process: in this one."""
+
+    def __init__(self, jobs: list[tuple], workers: int):
+        self.jobs, self.pool, self.pending = iter(jobs), None, deque()
+        if workers > 1 and len(jobs) > 1:
+            self.pool = ProcessPoolExecutor(min(workers, len(jobs)), initializer=_init_worker,
+                                            initargs=(os.getpid(),))
+            for _ in range(2 * workers):
+                self._submit()
+
+    def _submit(self) -> None:
+        job = next(self.jobs, None)
+        if job is not None:
+            self.pending.append(self.pool.submit(_load_frame, job))
+
+    def __iter__(self):
+        if self.pool is None:
+            yield from map(_load_frame, self.jobs)
+            return
+        while self.pending:
+            out = self.pending.popleft().result()
+            self._submit()
+            yield out
+
+    def close(self) -> None:
+        if self.pool is not None:
+            self.pool.shutdown(wait=True, cancel_futures=True)
+
+
 def _first_images(pairs, first: np.ndarray):
     """(name, image) of the first pairs, decoded lazily (the first is already)."""
     yield pairs[0][0].name, first
@@ -159,11 +215,39 @@ def remove_stale_staging(out: Path, warnings: list[str]) -> None:
         warnings.append(f"removed {staging}, left by an import that was interrupted")
 
 
+def _add_frame(writer: SessionWriter, image_path: Path, entry: PoseEntry, data: bytes,
+               this_size: tuple[int, int], digest: str, seen: dict | None,
+               size: tuple[int, int] | None, contents: dict, inspections: list,
+               intrinsics: Intrinsics | None) -> tuple[int, int]:
+    """Check a frame against the frames before it and store it; the session's image size."""
+    label = entry.image or image_path.name
+    if digest in contents:
+        name, other = contents[digest]
+        raise InputError(f"{entry.where}: image {label} has the same content as {name} "
+                         f"({other.where}); one picture cannot belong to two poses")
+    contents[digest] = (label, entry)
+    if size is not None and this_size != size:
+        raise InputError(f"{entry.where}: image {image_path.name} is {this_size[0]}x"
+                         f"{this_size[1]}, the others are {size[0]}x{size[1]}")
+    if intrinsics is not None and this_size != (intrinsics.width, intrinsics.height):
+        raise InputError(f"{entry.where}: image {image_path.name} is {this_size[0]}x"
+                         f"{this_size[1]} but the intrinsics are for "
+                         f"{intrinsics.width}x{intrinsics.height}")
+    writer.add_frame(data, entry.T_base_tcp, source=f"{entry.where}; image {image_path.name}")
+    if seen is not None:
+        inspections.append((digest, seen))
+    return this_size
+
+
 def import_session(images_dir: Path, poses_path: Path, board: BoardSpec, out: Path, *,
                    setup: str = "eye-to-hand", intrinsics: Intrinsics | None = None,
-                   progress=None, quaternion_order: str | None = None) -> ImportSummary:
+                   progress=None, quaternion_order: str | None = None,
+                   inspect: Inspect | None = None, workers: int = 1) -> ImportSummary:
     """Build a session at ``out`` from images and poses; nothing is left at ``out`` on error.
 
+    Every image is decoded once, in ``workers`` processes; ``inspect`` (when given) is called
+    on its pixels there and what it returns comes back in the summary's ``inspections`` (the
+    import workflow detects the board this way, while the frame is decoded).
     ``progress``, when given, is called as ``progress(done, total)`` after each frame. The
     session is built in a hidden staging folder marked incomplete (refused by every command
     until the import finishes); leftovers of killed imports into ``out`` are removed.
@@ -186,31 +270,28 @@ def import_session(images_dir: Path, poses_path: Path, board: BoardSpec, out: Pa
         writer = SessionWriter.create(staging / "session", header, intrinsics, incomplete=True)
         size = None
         contents: dict[str, tuple[str, PoseEntry]] = {}
-        for k, (image_path, entry) in enumerate(pairs):
-            data, this_size, pixels = _read_image_bytes(image_path, entry.where)
-            if k == 0:
+        inspections: list[tuple[str, dict]] = []
+        # the first frame here (its pixels probe the board size), the others in the workers
+        loader = _FrameLoader([(path, entry.where, inspect) for path, entry in pairs[1:]],
+                              workers)
+        try:
+            loaded = iter(loader)
+            if pairs:
+                data, first_size, pixels = _read_image_bytes(pairs[0][0], pairs[0][1].where)
+                first = (data, first_size, image_sha256(data),
+                         inspect(pixels) if inspect is not None else None)
                 check_board_size(_first_images(pairs, pixels), board, "--board",
                                  "correct the board file:")
-            digest = image_sha256(data)
-            label = entry.image or image_path.name
-            if digest in contents:
-                name, other = contents[digest]
-                raise InputError(f"{entry.where}: image {label} has the same content as {name} "
-                                 f"({other.where}); one picture cannot belong to two poses")
-            contents[digest] = (label, entry)
-            if size is None:
-                size = this_size
-            elif this_size != size:
-                raise InputError(f"{entry.where}: image {image_path.name} is {this_size[0]}x"
-                                 f"{this_size[1]}, the others are {size[0]}x{size[1]}")
-            if intrinsics is not None and this_size != (intrinsics.width, intrinsics.height):
-                raise InputError(f"{entry.where}: image {image_path.name} is {this_size[0]}x"
-                                 f"{this_size[1]} but the intrinsics are for "
-                                 f"{intrinsics.width}x{intrinsics.height}")
-            writer.add_frame(data, entry.T_base_tcp,
-                             source=f"{entry.where}; image {image_path.name}")
-            if progress is not None:
-                progress(k + 1, len(pairs))
+                del pixels
+                loaded = itertools.chain([first], loader)
+            for k, ((image_path, entry), (data, this_size, digest, seen)) in enumerate(
+                    zip(pairs, loaded, strict=True)):
+                size = _add_frame(writer, image_path, entry, data, this_size, digest, seen,
+                                  size, contents, inspections, intrinsics)
+                if progress is not None:
+                    progress(k + 1, len(pairs))
+        finally:
+            loader.close()
         writer.mark("close", "imported")
         writer.complete()
         if out.exists():
@@ -222,4 +303,4 @@ def import_session(images_dir: Path, poses_path: Path, board: BoardSpec, out: Pa
     finally:
         shutil.rmtree(staging, ignore_errors=True)
     return ImportSummary(out, len(pairs), size or (0, 0), poses_path.suffix.lower() or "text",
-                         tuple(warnings))
+                         tuple(warnings), tuple(inspections))

@@ -69,13 +69,17 @@ def utc_now() -> str:
 def software_versions() -> dict:
     """Versions of armcal and the libraries that shape its results."""
     import platform
-
-    import scipy
-
-    versions = {"armcal": _armcal_version(), "python": platform.python_version(),
-                "numpy": np.__version__, "scipy": scipy.__version__, "opencv": cv2.__version__}
+    import sys
     from importlib.metadata import PackageNotFoundError, version
 
+    # scipy's version without importing it when nothing has yet (an import costs ~0.3 s)
+    scipy = sys.modules.get("scipy")
+    try:
+        scipy_version = scipy.__version__ if scipy is not None else version("scipy")
+    except PackageNotFoundError:
+        scipy_version = None
+    versions = {"armcal": _armcal_version(), "python": platform.python_version(),
+                "numpy": np.__version__, "scipy": scipy_version, "opencv": cv2.__version__}
     try:
         versions["ur_rtde"] = version("ur_rtde")
     except PackageNotFoundError:  # optional: absent on platforms without wheels

@@ -25,10 +25,10 @@ from armcal.capture.store.records import FrameRecord
 from armcal.capture.store.session import Session, load_session
 from armcal.capture.workflows.ui import UI
 from armcal.core.errors import InputError
+from armcal.core.workers import default_workers, exit_with_parent
 from armcal.solver.board import BoardSpec
 from armcal.solver.detection.cascade import detect_board
 from armcal.solver.detection.types import Detection, DetectorSettings
-from armcal.solver.uncertainty import exit_with_parent  # the solver's worker hygiene
 
 Progress = Callable[[int, int], None]
 
@@ -52,19 +52,33 @@ def _detect_file(args: tuple) -> dict:
         image = decode_image(data, path)
     except InputError as exc:
         return Detection(False, reason=str(exc)).to_dict()
-    # the picture's fingerprint for the solve's provenance, while it is decoded
+    return detect_pixels(image, board, settings)
+
+
+def detect_pixels(image, board: BoardSpec, settings: DetectorSettings) -> dict:
+    """A cache entry for one decoded frame: its detection's dict, and (under
+    ``FINGERPRINT_KEY``) the picture's fingerprint for the solve's provenance, taken while
+    the frame is decoded anyway."""
     return {**detect_board(image, board, settings).to_dict(), FINGERPRINT_KEY: fingerprint(image)}
+
+
+def cache_detections(session: Session, entries, settings: DetectorSettings,
+                     warn: Callable[[str], None] | None = None) -> None:
+    """Store ``entries`` ((image sha256, :func:`detect_pixels` dict) pairs, as ``armcal
+    import`` makes them while it decodes) in the session's detection cache."""
+    store = _CacheWriter(session.cache_dir / "detections", warn)
+    board = session.header.board
+    for digest, data in entries:
+        data = dict(data)
+        if FINGERPRINT_KEY in data:
+            store.fingerprints[digest] = data.pop(FINGERPRINT_KEY)
+        store(session.cache_dir / "detections" / f"{cache_key(digest, board, settings)}.json",
+              data)
+    store_fingerprints(session, store.fingerprints)
 
 
 def _init_worker(parent_pid: int) -> None:
     exit_with_parent(parent_pid)
-
-
-def default_workers() -> int:
-    """Worker processes for detection and the bootstrap: the cores this process may run on
-    (its CPU affinity, e.g. a container's or taskset's limit), at most 8."""
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
-    return max(1, min(8, cores or 1))
 
 
 #: Frames probed for an off-by-one board size before a full detection run.

@@ -14,11 +14,7 @@ import numpy as np
 from armcal.capture.store.calibration_file import CalibrationFile
 from armcal.capture.store.session import software_versions
 from armcal.capture.store.yaml_io import save_intrinsics
-from armcal.capture.workflows.detection import (
-    default_workers,
-    detect_with_progress,
-    load_session_checked,
-)
+from armcal.capture.workflows.detection import detect_with_progress, load_session_checked
 from armcal.capture.workflows.importing import import_images  # noqa: F401 (re-export)
 from armcal.capture.workflows.pairing import check_pairing
 from armcal.capture.workflows.problem import (
@@ -30,6 +26,7 @@ from armcal.capture.workflows.problem import (
 )
 from armcal.capture.workflows.ui import UI, SilentUI
 from armcal.core.errors import ArmcalError, InputError
+from armcal.core.workers import default_workers
 from armcal.solver.detection.types import DetectorSettings
 from armcal.solver.intrinsics import IntrinsicsEstimate, estimate_intrinsics
 from armcal.solver.priors import FACTORY_INTRINSICS_PRIOR

@@ -96,45 +96,54 @@ def local_square_px(grid: np.ndarray) -> np.ndarray:
     return d.reshape(-1)
 
 
-def _parity_score(smooth: np.ndarray, grid: np.ndarray) -> float:
-    """Mean grey level of the inner squares (a, b) with a + b even minus those with a + b odd
-    (negative when the even squares are black, as in the canonical order)."""
+def _square_means(smooth: np.ndarray, grid: np.ndarray) -> np.ndarray:
+    """(rows - 1, cols - 1) grey levels of ``smooth`` at the centres of a (rows, cols, 2)
+    grid's inner squares."""
     centres = 0.25 * (grid[:-1, :-1] + grid[1:, :-1] + grid[:-1, 1:] + grid[1:, 1:])
     h, w = smooth.shape
     x = np.clip(np.rint(centres[..., 0]).astype(int), 0, w - 1)
     y = np.clip(np.rint(centres[..., 1]).astype(int), 0, h - 1)
-    values = smooth[y, x].astype(float)
+    return smooth[y, x].astype(float)
+
+
+def _parity_score(values: np.ndarray) -> float:
+    """Mean of the (rows - 1, cols - 1) square values with a + b even minus those with a + b
+    odd (negative when the even squares are black, as in the canonical order)."""
     b, a = np.indices(values.shape)
     even = (a + b) % 2 == 0
     return float(values[even].mean() - values[~even].mean())
+
+
+#: The symmetric re-orderings of a (rows, cols, ...) grid the detectors may return; a square
+#: board also has these transposed.
+_FLIPS = (lambda g: g, lambda g: g[::-1, ::-1], lambda g: g[::-1, :], lambda g: g[:, ::-1])
 
 
 def canonical_order(grey: np.ndarray, corners_px: np.ndarray, cols: int, rows: int) -> np.ndarray:
     """Reorder (cols * rows, 2) detected corners (rows of ``cols``, any of the grid's symmetric
     orders) into the canonical order of the module docstring. Returns (N, 2) float64."""
     grid = np.asarray(corners_px, dtype=np.float64).reshape(rows, cols, 2)
-    candidates = [grid, grid[::-1, ::-1], grid[::-1, :], grid[:, ::-1]]
+    orders = list(_FLIPS)
     if cols == rows:
-        candidates += [g.transpose(1, 0, 2) for g in candidates]
+        orders += [lambda g, f=f: f(g).transpose(1, 0, *range(2, g.ndim)) for f in _FLIPS]
 
     def handed(g: np.ndarray) -> float:
         ux, uy = g[0, -1] - g[0, 0]
         vx, vy = g[-1, 0] - g[0, 0]
         return ux * vy - uy * vx
 
-    right = [g for g in candidates if handed(g) > 0] or candidates
+    right = [f for f in orders if handed(f(grid)) > 0] or orders
     square = float(np.median(local_square_px(grid)))
     k = max(1, int(0.3 * square)) | 1
     # smooth only the board's box (with a margin for the filter): the parity test reads the
-    # square centres, all inside it
+    # square centres, all inside it; they are read once and re-ordered with the grid
     h, w = grey.shape[:2]
     x0, y0 = np.clip(np.floor(grid.reshape(-1, 2).min(axis=0)).astype(int) - k, 0, None)
     x1, y1 = np.minimum(np.ceil(grid.reshape(-1, 2).max(axis=0)).astype(int) + k + 1, [w, h])
-    smooth = np.zeros_like(grey)
-    smooth[y0:y1, x0:x1] = cv2.blur(grey[y0:y1, x0:x1], (k, k))
-    scores = [_parity_score(smooth, g) for g in right]
-    black_first = [g for g, s in zip(right, scores, strict=True) if s < 0] or right
-    best = min(black_first, key=lambda g: float(np.hypot(*g[0, 0])))
+    smooth = cv2.blur(grey[y0:y1, x0:x1], (k, k))           # the box only, in its own pixels
+    values = _square_means(smooth, grid - (x0, y0))
+    black_first = [f for f in right if _parity_score(f(values)) < 0] or right
+    best = min((f(grid) for f in black_first), key=lambda g: float(np.hypot(*g[0, 0])))
     return best.reshape(-1, 2).copy()
 
 

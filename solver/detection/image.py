@@ -38,7 +38,7 @@ def sharpness_of(grey: np.ndarray, corners_px: np.ndarray | None = None) -> floa
     x0, y0 = np.clip(pts.min(axis=0) - 3, 0, None)
     x1, y1 = np.minimum(pts.max(axis=0) + 4, [w, h])
     crop = grey[y0:y1, x0:x1]
-    lap = cv2.Laplacian(crop, cv2.CV_64F)
+    lap = cv2.Laplacian(crop, cv2.CV_16S)   # exact (|value| <= 1020), faster than float
     hull = cv2.convexHull((pts - [x0, y0]).reshape(-1, 1, 2))
     mask = np.zeros(crop.shape, np.uint8)
     cv2.fillConvexPoly(mask, hull, 1)

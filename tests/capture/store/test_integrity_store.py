@@ -263,3 +263,23 @@ def test_fingerprints_recognise_the_picture_after_a_lossy_resave():
 
     (p1, d1), (p2, d2), (_, d3) = fingerprint(image), fingerprint(resaved), fingerprint(other)
     assert p1 != p2 and dhash_distance(d1, d2) <= 6 < dhash_distance(d1, d3)
+
+
+def test_area_mean_is_opencvs_area_resize():
+    """The fingerprint's 9x8 cell means (from the integral image) against cv2.resize with
+    INTER_AREA, which they replace: equal to float32 rounding on frames of many sizes, so a
+    difference hash made before is made again."""
+    import cv2
+
+    from armcal.capture.store.images import area_mean
+
+    rng = np.random.default_rng(8)
+    for k in range(60):
+        h, w = (int(v) for v in rng.integers(8, 1100, 2))
+        grey = rng.integers(0, 256, (h, w)).astype(np.uint8)
+        if k % 2:
+            grey = cv2.GaussianBlur(grey, (0, 0), 6)
+        ref = cv2.resize(grey.astype(np.float32), (9, 8), interpolation=cv2.INTER_AREA)
+        assert np.abs(area_mean(grey, 9, 8) - ref).max() < 1e-3, (h, w)
+    flat = np.full((720, 1280), 77, np.uint8)
+    assert fingerprint(flat)[1] == "0000000000000000"   # equal cells compare equal
