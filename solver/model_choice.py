@@ -62,9 +62,12 @@ def choose_pose_model(problem: CalibrationProblem, robust: CalibrationResult, fo
     frames better by more than MARGIN. Raises ArmcalError when cross-validation cannot run."""
     cv_robust = cross_validate(problem, robust, folds=folds, seed=seed)
     kept = problem.subset(robust.frame_indices)
+    # nothing rejected: the same frames, so the same closed-form start (it is deterministic)
+    all_kept = tuple(robust.frame_indices) == tuple(range(len(problem.observations)))
+    guess = robust.initial_guess if all_kept else None
     try:
         # the same folds: the same number of used frames, in the same order
-        exact_result = solve(kept, exact_pose_options(robust.options))
+        exact_result = solve(kept, exact_pose_options(robust.options), guess=guess)
         cv_exact = cross_validate(kept, exact_result, folds=folds, seed=seed)
     except ArmcalError:
         cv_exact = None

@@ -221,5 +221,6 @@ def solve(problem: CalibrationProblem, options: SolveOptions | None = None,
     result = build_result(problem, opt, guess, L, f, rows, run, base_report)
     shift_mm = float(np.linalg.norm(result.hand_eye.T_mount_camera[:3, 3] - X0[:3, 3]) * 1e3)
     shift_deg = float(np.degrees(rotation_angle_between(result.hand_eye.T_mount_camera, X0)))
-    result = dataclasses.replace(result, start_shift_mm=shift_mm, start_shift_deg=shift_deg)
+    result = dataclasses.replace(result, start_shift_mm=shift_mm, start_shift_deg=shift_deg,
+                                 initial_guess=guess)
     return dataclasses.replace(result, warnings=findings(result, run.sigma_limited))

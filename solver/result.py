@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -12,6 +13,9 @@ from armcal.solver.handeye import HandEye
 from armcal.solver.observability import ObservabilityReport
 from armcal.solver.priors import Priors
 from armcal.solver.problem import SolveOptions
+
+if TYPE_CHECKING:
+    from armcal.solver.initial_guess import InitialGuess
 
 
 @dataclass(frozen=True)
@@ -90,6 +94,8 @@ class CalibrationResult:
         pose_model: how the robot poses were modelled, when it was chosen by
             cross-validation: ``{"chosen": "pose corrections" | "poses as reported",
             "held_out_corrections_px": ..., "held_out_reported_px": ...}``; None: not compared.
+        initial_guess: the start the solve computed (closed forms and PnP poses), kept so that
+            a second solve of the same frames (the exact-pose model) need not compute it again.
     """
 
     hand_eye: HandEye
@@ -135,6 +141,7 @@ class CalibrationResult:
     tcp_centre_m: np.ndarray | None = None
     arm_level: tuple[float, float] | None = None
     pose_model: dict | None = None
+    initial_guess: InitialGuess | None = field(default=None, repr=False, compare=False)
 
     @property
     def setup(self) -> Setup:

@@ -73,8 +73,11 @@ def _write_all(fd: int, data: bytes) -> None:
         view = view[written:]
 
 
-def write_atomic(path: Path, data: bytes) -> None:
-    """Replace ``path`` with ``data`` atomically (temporary file, fsync, rename, fsync folder)."""
+def write_atomic(path: Path, data: bytes, durable: bool = True) -> None:
+    """Replace ``path`` with ``data`` atomically (temporary file, fsync, rename, fsync folder).
+    ``durable=False`` skips the two fsyncs, for caches: the file is still never seen half
+    written by a reader, but a power cut may leave it empty or missing (a cache reader treats
+    that as a miss and computes it again)."""
     path = Path(path)
     mode = new_file_mode(path)
     try:
@@ -85,7 +88,8 @@ def write_atomic(path: Path, data: bytes) -> None:
         try:
             os.fchmod(fd, mode)
             _write_all(fd, data)
-            os.fsync(fd)
+            if durable:
+                os.fsync(fd)
         finally:
             os.close(fd)
         os.replace(tmp, path)
@@ -97,12 +101,13 @@ def write_atomic(path: Path, data: bytes) -> None:
         if isinstance(exc, OSError):
             raise _named(exc, path) from None
         raise
-    fsync_dir(path.parent)
+    if durable:
+        fsync_dir(path.parent)
 
 
-def write_text_atomic(path: Path, text: str) -> None:
+def write_text_atomic(path: Path, text: str, durable: bool = True) -> None:
     """:func:`write_atomic` for UTF-8 text."""
-    write_atomic(path, text.encode("utf-8"))
+    write_atomic(path, text.encode("utf-8"), durable)
 
 
 def append_line(path: Path, line: str) -> None:

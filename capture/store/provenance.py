@@ -59,7 +59,8 @@ def store_fingerprints(session, new: dict) -> None:
     merged = {**cached_fingerprints(session), **{k: list(v) for k, v in new.items()}}
     try:
         session.cache_dir.mkdir(parents=True, exist_ok=True)
-        write_text_atomic(session.cache_dir / FINGERPRINT_CACHE, json.dumps(merged))
+        write_text_atomic(session.cache_dir / FINGERPRINT_CACHE, json.dumps(merged),
+                          durable=False)
     except OSError:
         pass
 

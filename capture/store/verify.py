@@ -106,6 +106,6 @@ def verify_frame_files(session_path: Path, located: list[tuple[FrameRecord, Path
     if changed:
         try:
             cache_dir.mkdir(parents=True, exist_ok=True)
-            write_text_atomic(cache_path, json.dumps(cache, sort_keys=True))
+            write_text_atomic(cache_path, json.dumps(cache, sort_keys=True), durable=False)
         except OSError:
             pass  # a read-only session: verified again next time

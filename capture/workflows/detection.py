@@ -158,7 +158,7 @@ class _CacheWriter:
             return
         try:
             self.folder.mkdir(parents=True, exist_ok=True)
-            write_text_atomic(entry, json.dumps(data))
+            write_text_atomic(entry, json.dumps(data), durable=False)  # a cache
         except OSError as exc:
             self.failed = True
             if self.warn is not None:
