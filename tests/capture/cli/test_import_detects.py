@@ -8,6 +8,7 @@ import json
 
 import cv2
 import numpy as np
+import pytest
 
 import armcal.capture.workflows.detection as detection_module
 from armcal.capture.store.session import load_session
@@ -87,3 +88,45 @@ def test_the_import_command_loads_no_scipy(rendered_session, tmp_path):
     assert out.returncode == 0, out.stderr
     assert "board found in 14 of 14 frames" in out.stdout
     assert "scipy loaded: []" in out.stdout
+
+
+def test_ctrl_c_during_a_parallel_import_leaves_nothing_behind(rendered_session, tmp_path):
+    """SIGINT to the whole process group (what a terminal's Ctrl-C sends: the workers get it
+    too) while frames are being stored: exit 130, one line, no traceback, no session, no
+    staging folder and no worker left running."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    exported = export_session(rendered_session, tmp_path / "x")
+    names = sorted((exported / "images").glob("*.png"))
+    rows = (exported / "poses.csv").read_text().splitlines()
+    for copy in range(1, 8):                      # 112 distinct pictures: a longer import
+        for k, name in enumerate(names):
+            image = cv2.imread(str(name), cv2.IMREAD_GRAYSCALE)
+            image[0, copy] ^= 1
+            cv2.imwrite(str(name.with_name(f"c{copy}_{name.name}")), image)
+            rows.append(f"c{copy}_{name.name}," + rows[k + 1].split(",", 1)[1])
+    (exported / "poses.csv").write_text("\n".join(rows) + "\n")
+    out = tmp_path / "s"
+    proc = subprocess.Popen([sys.executable, "-m", "armcal", "import", str(exported / "images"),
+                             "--poses", str(exported / "poses.csv"), "--board",
+                             str(exported / "board.yaml"), "--out", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            start_new_session=True)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and proc.poll() is None:
+        if len(list(tmp_path.glob(".s.importing-*/session/frames/*.png"))) >= 5:
+            break
+        time.sleep(0.01)
+    assert proc.poll() is None, "the import ended before it could be interrupted"
+    os.killpg(proc.pid, signal.SIGINT)
+    output, _ = proc.communicate(timeout=30)
+    assert proc.returncode == 130, output
+    assert "Traceback" not in output and "interrupted" in output
+    assert not out.exists() and not list(tmp_path.glob(".s.importing-*"))
+    time.sleep(0.5)
+    with pytest.raises(ProcessLookupError):      # the group is gone: workers included
+        os.killpg(proc.pid, 0)
