@@ -26,13 +26,17 @@ def import_cmd(
     quaternion_order: str = typer.Option(
         None, "--quaternion-order", help="xyzw (default) or wxyz: the quaternion order of a "
         "text pose file without a header line."),
+    workers: int = typer.Option(None, "--workers", min=1, help="Processes that decode and "
+                                "detect (default: cores)."),
 ) -> None:
-    """Make a session from a folder of images and a file of robot poses."""
+    """Make a session from a folder of images and a file of robot poses; the board is detected
+    in each image as it is read (the detections are cached for solve)."""
     from armcal.capture.workflows.importing import import_images
 
     ui = TerminalUI()
     summary = import_images(images_dir, poses, board, out, setup=setup,
-                            intrinsics_file=intrinsics, ui=ui, quaternion_order=quaternion_order)
+                            intrinsics_file=intrinsics, ui=ui, quaternion_order=quaternion_order,
+                            workers=workers)
     for message in summary.warnings:
         ui.warn(message)
     say(f"imported {summary.n_frames} frames ({summary.image_size[0]}x{summary.image_size[1]}, "

@@ -130,3 +130,20 @@ def test_ctrl_c_during_a_parallel_import_leaves_nothing_behind(rendered_session,
     time.sleep(0.5)
     with pytest.raises(ProcessLookupError):      # the group is gone: workers included
         os.killpg(proc.pid, 0)
+
+
+def test_import_in_one_process_on_request(rendered_session, tmp_path, monkeypatch):
+    """``--workers 1``: no worker pool is started, and the same detections are cached."""
+    import armcal.capture.store.importer as importer_module
+
+    def no_pool(*_args, **_kwargs):
+        raise AssertionError("a worker pool was started for --workers 1")
+
+    monkeypatch.setattr(importer_module, "ProcessPoolExecutor", no_pool)
+    exported = export_session(rendered_session, tmp_path / "x")
+    code, output = run("import", exported / "images", "--poses", exported / "poses.csv",
+                       "--board", exported / "board.yaml", "--out", tmp_path / "s",
+                       "--workers", "1")
+    assert code == 0, output
+    assert "board found in 14 of 14 frames" in output
+    assert len(list((tmp_path / "s" / "cache" / "detections").glob("*.json"))) == 14
