@@ -17,13 +17,15 @@ from armcal.solver.detection.types import DetectorSettings
 
 @lru_cache(maxsize=64)
 def _saddle_fit(h: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The sampling offsets dx, dy ((2h+1)^2,) of a half-window ``h`` and the (5, M) matrix that
-    turns the samples into the weighted quadratic fit's a, b, c, d, e (read-only, shared)."""
+    """The sampling offsets dx, dy ((2h+1)^2,) of a half-window ``h`` (float32, as the remap
+    maps are: integers, exact) and the (M, 5) float64 matrix that turns the samples into the
+    weighted quadratic fit's a, b, c, d, e (read-only, shared)."""
     r = np.arange(-h, h + 1, dtype=np.float64)
     dx, dy = (g.ravel() for g in np.meshgrid(r, r))
     w = np.exp(-(dx ** 2 + dy ** 2) / (2.0 * (0.5 * h) ** 2))
     A = np.stack([dx * dx, dx * dy, dy * dy, dx, dy, np.ones_like(dx)], axis=1)
-    fit = np.linalg.solve(A.T @ (A * w[:, None]), (A * w[:, None]).T)[:5].copy()  # (5, M)
+    fit = np.linalg.solve(A.T @ (A * w[:, None]), (A * w[:, None]).T)[:5].T.copy()  # (M, 5)
+    dx, dy = dx.astype(np.float32), dy.astype(np.float32)
     for x in (dx, dy, fit):
         x.setflags(write=False)
     return dx, dy, fit
@@ -72,19 +74,21 @@ def saddle_refine(grey: np.ndarray, corners_px: np.ndarray, half_window: np.ndar
             k = np.flatnonzero(active & moving)
             if k.size == 0:
                 break
-            mx = (c[k, :1] + dx[None, :]).astype(np.float32)
-            my = (c[k, 1:] + dy[None, :]).astype(np.float32)
-            patch = cv2.remap(img, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-            a, b, cq, d, e = (patch.astype(np.float64) @ fit.T).T
+            # the maps in float32 (remap's own type; it interpolates at 1/32 px)
+            ck = c[k].astype(np.float32)
+            patch = cv2.remap(img, ck[:, :1] + dx, ck[:, 1:] + dy, cv2.INTER_LINEAR,
+                              borderMode=cv2.BORDER_REPLICATE)
+            a, b, cq, d, e = (patch.astype(np.float64) @ fit).T
             det = 4.0 * a * cq - b * b
             with np.errstate(divide="ignore", invalid="ignore"):
-                step = np.stack([(b * e - 2.0 * cq * d) / det, (b * d - 2.0 * a * e) / det], 1)
-            good = (det < 0) & np.all(np.isfinite(step), axis=1)
+                sx, sy = (b * e - 2.0 * cq * d) / det, (b * d - 2.0 * a * e) / det
+            good = (det < 0) & np.isfinite(sx) & np.isfinite(sy)
             active[k] &= good
-            step[~good] = 0.0
-            norm = np.linalg.norm(step, axis=1, keepdims=True)
-            c[k] += np.where(norm > 1.0, step / np.maximum(norm, 1e-12), step)  # at most 1 px
-            moving[k] = np.any(np.abs(step) > eps, axis=1)
+            sx[~good], sy[~good] = 0.0, 0.0
+            scale = np.minimum(1.0, 1.0 / np.maximum(np.hypot(sx, sy), 1e-12))  # at most 1 px
+            c[k, 0] += sx * scale
+            c[k, 1] += sy * scale
+            moving[k] = (np.abs(sx) > eps) | (np.abs(sy) > eps)
         drifted = np.linalg.norm(c - start[sel], axis=1) > 0.5 * h
         c[drifted | ~active] = start[sel][drifted | ~active]
         out[sel] = c + (x0, y0)
