@@ -148,9 +148,8 @@ class _Reduced:
             WDd = w[:, None] * Dd
             d = theta[self.didx].reshape(F, 6)
             wp = self.prior_weights(d)
-            H = np.add.reduceat(WDd[:, :, None] * Dd[:, None, :], self.starts) + \
-                wp[:, :, None] * np.eye(6)
-            b = np.add.reduceat(WDd * rc[:, None], self.starts) + wp * d
+            H = self._frame_sum(WDd, Dd) + wp[:, :, None] * np.eye(6)
+            b = self._frame_sum(WDd, rc[:, None])[..., 0] + wp * d
             step = solve_blocks(H, b[..., None])[..., 0]
             theta[self.didx] -= step.ravel()
             if np.max(np.abs(step)) < 1e-3:
@@ -159,6 +158,15 @@ class _Reduced:
                 r = evaluate(self.L, theta)
                 break
         self.key, self.theta, self.r, self.blocks = key, theta, r, None
+
+    def _frame_sum(self, A: np.ndarray, B: np.ndarray) -> np.ndarray:
+        """(F, 6, m): per frame, the sum over its corner rows of ``A[r]^T B[r]`` for (2P, 6)
+        ``A`` and (2P, m) ``B``; a batched product when every frame has the same corners."""
+        n = self.L.points_per_frame
+        if n:
+            F = self.L.n_frames
+            return np.swapaxes(A.reshape(F, 2 * n, 6), 1, 2) @ B.reshape(F, 2 * n, -1)
+        return np.add.reduceat(A[:, :, None] * B[:, None, :], self.starts)
 
     def prior_weights(self, d: np.ndarray) -> np.ndarray:
         """(F, 6) IRLS weights of the pose prior rows: 1 (Gaussian prior), or the robust loss's
@@ -175,8 +183,7 @@ class _Reduced:
             w = robust_weights(r[:2 * self.L.n_points], self.loss, self.c)
             WDd = w[:, None] * Dd
             wp = self.prior_weights(self.theta[self.didx].reshape(-1, 6))
-            H = np.add.reduceat(WDd[:, :, None] * Dd[:, None, :], self.starts) + \
-                wp[:, :, None] * np.eye(6)
+            H = self._frame_sum(WDd, Dd) + wp[:, :, None] * np.eye(6)
             # Dd as a block-diagonal (2P, 6F) sparse matrix: per-frame products in one call.
             n = 2 * self.L.n_points
             D_sp = sp.csr_matrix((Dd.ravel(), self.bd_indices, np.arange(n + 1) * 6),

@@ -24,6 +24,7 @@ frames); OpenCV's ``projectPoints`` gives the distortion and its derivatives.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from functools import cached_property
 
 import cv2
 import numpy as np
@@ -112,6 +113,16 @@ class Layout:
     @property
     def n_frames(self) -> int:
         return len(self.frame_ids)
+
+    @cached_property
+    def points_per_frame(self) -> int:
+        """Corners per frame when every frame has the same number (their rows are then (F, n)
+        blocks and per-frame products are batched matrix products); 0 otherwise."""
+        F, P = self.n_frames, self.frame_index.size
+        if F == 0 or P % F:
+            return 0
+        n = P // F
+        return n if np.array_equal(self.frame_index, np.repeat(np.arange(F), n)) else 0
 
     @property
     def n_points(self) -> int:
@@ -241,6 +252,22 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
                      a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], axis=-1)
 
 
+def _times(A: np.ndarray, M: np.ndarray) -> np.ndarray:
+    """``A @ M`` for (P, k, 3) ``A`` and one (3, m) ``M``, as one 2-D product (numpy's
+    broadcast over P small products is ~7x slower)."""
+    return (A.reshape(-1, A.shape[-1]) @ M).reshape(*A.shape[:-1], M.shape[-1])
+
+
+def _by_frame(layout: Layout, A: np.ndarray, M: np.ndarray) -> np.ndarray:
+    """``A[p] @ M[frame of p]`` for (P, k, 3) ``A`` and (F, 3, m) ``M``: one batched product
+    of (F, n k, 3) blocks when every frame has n corners, else per corner."""
+    n = layout.points_per_frame
+    if n:
+        P, k = A.shape[:2]
+        return (A.reshape(layout.n_frames, n * k, A.shape[-1]) @ M).reshape(P, k, M.shape[-1])
+    return A @ M[layout.frame_index]
+
+
 def evaluate(layout: Layout, theta: np.ndarray, jacobian: bool | str = False):
     """Residuals (n_residuals,) and, if asked, the Jacobian's dense blocks of the corner rows:
     ``D_global`` (2P, 13 + n_intr) and ``D_delta`` (2P, 6) (the corner rows' derivatives with
@@ -257,8 +284,7 @@ def evaluate(layout: Layout, theta: np.ndarray, jacobian: bool | str = False):
     intr = intrinsics_of(layout, theta)
     v = s * layout.grid                                   # board frame (P, 3)
     q_Y = v @ R_Y.T + t_Y                                 # middle frame
-    RA_p = R_A[fi]
-    q_mid = np.einsum("pij,pj->pi", RA_p, q_Y) + t_A[fi]  # parent frame of X
+    q_mid = _by_frame(layout, q_Y[:, None, :], np.swapaxes(R_A, 1, 2))[:, 0, :] + t_A[fi]
     p = (q_mid - t_X) @ R_X                               # camera frame: R_X^T (q - t_X)
     pix, J_cv = cv2.projectPoints(p.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), intr.K,
                                   intr.dist)
@@ -275,26 +301,26 @@ def evaluate(layout: Layout, theta: np.ndarray, jacobian: bool | str = False):
     Jp = J_cv[:, :, 3:6]                                  # d pixel / d p_camera (P, 2, 3)
     R_Xt = R_X.T
     R_XA = R_Xt @ R_A                                     # (F, 3, 3)
-    J_mid = Jp @ R_Xt                                     # d pixel / d q_mid (P, 2, 3)
-    J_Y = Jp @ R_XA[fi]                                   # d pixel / d q_Y = d / d t_Y
+    J_mid = _times(Jp, R_Xt)                              # d pixel / d q_mid (P, 2, 3)
+    J_Y = _by_frame(layout, Jp, R_XA)                     # d pixel / d q_Y = d / d t_Y
     D_delta = None
     if layout.corrections:
-        Jr_E = right_jacobian(delta[:, 3:])[fi]
+        Jr_E = right_jacobian(delta[:, 3:])
         if layout.setup == "eye-to-hand":
-            d_rho = J_mid @ layout.R_m[fi]
-            d_phi = -(_cross(J_Y, q_Y) @ Jr_E)
+            d_rho = _by_frame(layout, J_mid, layout.R_m)
+            d_phi = -_by_frame(layout, _cross(J_Y, q_Y), Jr_E)
         else:
-            d_rho = -(J_mid @ np.swapaxes(R_E, 1, 2)[fi])
-            d_phi = _cross(J_mid, q_mid) @ Jr_E
+            d_rho = -_by_frame(layout, J_mid, np.swapaxes(R_E, 1, 2))
+            d_phi = _by_frame(layout, _cross(J_mid, q_mid), Jr_E)
         D_delta = np.concatenate([d_rho * layout.sigma_t, d_phi * layout.sigma_r],
                                  axis=2).reshape(2 * P, 6)
     if jacobian == "delta":
         return r, None, D_delta
-    J_b = J_Y @ R_Y                                       # d pixel / d (board point)
+    J_b = _times(J_Y, R_Y)                                # d pixel / d (board point)
     cols = [-J_mid,                                                        # t_X
-            _cross(Jp, p) @ right_jacobian(theta[3:6]),                    # r_X
+            _times(_cross(Jp, p), right_jacobian(theta[3:6])),             # r_X
             J_Y,                                                           # t_Y
-            -(_cross(J_b, v) @ right_jacobian(theta[9:12])),               # r_Y
+            -_times(_cross(J_b, v), right_jacobian(theta[9:12])),          # r_Y
             np.einsum("pij,pj->pi", J_b, layout.grid)[:, :, None] * layout.s0]   # s ratio
     if layout.refine_intrinsics:
         fx0, fy0 = layout.intrinsics.K[0, 0], layout.intrinsics.K[1, 1]

@@ -265,3 +265,28 @@ def test_inner_block_solve_survives_a_singular_block():
         np.testing.assert_allclose(H[k] @ x[k], b[k], atol=1e-10)
     with pytest.raises(np.linalg.LinAlgError):
         np.linalg.solve(H[1:2], b[1:2])
+
+
+@pytest.mark.parametrize("setup", SETUPS)
+def test_frame_batched_products_equal_the_per_corner_ones(synthetic_scene, setup):
+    """Frames with equal corner counts take batched (F, n, ...) products; the per-corner path
+    (frames of different counts) must give the same residuals and Jacobian blocks."""
+    import dataclasses
+
+    problem, truth = synthetic_scene(41, setup=setup, n_poses=6)
+    L = make_layout(problem, corrections=True, refine_intrinsics=True, sigma_px=0.15)
+    assert L.points_per_frame > 0
+    he = truth.hand_eye
+    theta = start_vector(L, he.T_mount_camera, he.T_mount_board, he.square_size, truth.delta)
+    theta = theta + np.random.default_rng(1).normal(size=theta.size) * 1e-2
+    per_corner = dataclasses.replace(L)
+    per_corner.__dict__["points_per_frame"] = 0          # force the general path
+    for jac in (False, "delta", True):
+        a, b = evaluate(L, theta, jacobian=jac), evaluate(per_corner, theta, jacobian=jac)
+        for x, y in zip((a,) if jac is False else a, (b,) if jac is False else b, strict=True):
+            if x is not None:
+                assert np.allclose(x, y, rtol=0, atol=1e-12 * np.abs(y).max())
+    uneven = make_layout(problem, point_mask=[np.arange(o.corner_ids.size) != 3
+                                              if k == 2 else np.ones(o.corner_ids.size, bool)
+                                              for k, o in enumerate(problem.observations)])
+    assert uneven.points_per_frame == 0
