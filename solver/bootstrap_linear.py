@@ -139,16 +139,12 @@ def one_step_models(problem, result: CalibrationResult, train: list[np.ndarray])
 
 def _degenerate(problem, frames: list[int], samples: list[np.ndarray]) -> np.ndarray:
     """(B,) True for the resamples whose distinct frames cannot determine the transforms."""
-    from armcal.core.errors import DegenerateDataError
-    from armcal.solver.observability import check_problem
+    from armcal.solver.observability import degenerate_subsets
 
+    small = [b for b, sample in enumerate(samples)
+             if len(set(sample.tolist())) < DEGENERACY_CHECK_MAX_FRAMES]
     bad = np.zeros(len(samples), bool)
-    for b, sample in enumerate(samples):
-        distinct = sorted({frames[k] for k in sample.tolist()})
-        if len(distinct) >= DEGENERACY_CHECK_MAX_FRAMES:
-            continue
-        try:
-            check_problem(problem, frames=distinct)
-        except DegenerateDataError:
-            bad[b] = True
+    if small:
+        bad[small] = degenerate_subsets(problem, [[frames[k] for k in samples[b].tolist()]
+                                                  for b in small])
     return bad

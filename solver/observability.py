@@ -60,6 +60,48 @@ def relative_rotations(T_base_tcp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return ang, rv / np.maximum(ang, 1e-300)[:, None]
 
 
+def rotation_spread(ang: np.ndarray, axes: np.ndarray, min_rotation_deg: float = 5.0
+                    ) -> tuple[float, float, np.ndarray]:
+    """(largest relative rotation (deg), spread of the rotation axes (deg), their common
+    axis (3,)) of pairwise relative rotations ``ang`` (M,) rad and unit ``axes`` (M, 3); the
+    spread is over the pairs rotating by at least min(2, min_rotation_deg / 2) deg."""
+    max_deg = float(np.rad2deg(ang.max()))
+    a = axes[ang >= np.deg2rad(min(2.0, 0.5 * min_rotation_deg))]
+    if a.shape[0] == 0:
+        return max_deg, 0.0, np.array([0.0, 0.0, 1.0])
+    _, v = np.linalg.eigh(a.T @ a)
+    u = v[:, -1]
+    dev = np.rad2deg(np.arccos(np.clip(np.abs(a @ u), 0.0, 1.0)))
+    return max_deg, float(dev.max()), u
+
+
+def degenerate_subsets(problem: CalibrationProblem, frame_sets, min_frames: int = 3,
+                       min_rotation_deg: float = 5.0, parallel_tol_deg: float = 3.0
+                       ) -> np.ndarray:
+    """(B,) True for the frame sets (observation indices) that :func:`check_problem` refuses:
+    the same tests, from the pairwise rotations of all frames computed once (the bootstrap's
+    many resamples: 0.03 ms each instead of 0.3)."""
+    obs = problem.observations
+    need = min(MIN_CORNERS, problem.board.n_corners)
+    usable = sorted({int(i) for s in frame_sets for i in s if obs[int(i)].corner_ids.size >= need})
+    at = {f: k for k, f in enumerate(usable)}
+    bad = np.ones(len(frame_sets), bool)
+    if len(usable) < 2:
+        return bad
+    ang, axes = relative_rotations(np.array([obs[i].T_base_tcp for i in usable]))
+    n = len(usable)
+    pair = np.full((n, n), -1)
+    pair[np.triu_indices(n, k=1)] = np.arange(ang.size)
+    for b, frames in enumerate(frame_sets):
+        k = np.array(sorted({at[int(i)] for i in frames if int(i) in at}), int)
+        if k.size < min_frames:
+            continue
+        sel = pair[np.ix_(k, k)][np.triu_indices(k.size, k=1)]
+        max_deg, spread, _ = rotation_spread(ang[sel], axes[sel], min_rotation_deg)
+        bad[b] = max_deg < min_rotation_deg or spread < parallel_tol_deg
+    return bad
+
+
 def check_problem(problem: CalibrationProblem, min_frames: int = 3,
                   min_rotation_deg: float = 5.0, parallel_tol_deg: float = 3.0,
                   frames=None) -> ObservabilityReport:
@@ -79,7 +121,7 @@ def check_problem(problem: CalibrationProblem, min_frames: int = 3,
             "determine the transforms")
     T = np.array([obs[i].T_base_tcp for i in idx])
     ang, axes = relative_rotations(T)
-    max_deg = float(np.rad2deg(ang.max()))
+    max_deg, spread, u = rotation_spread(ang, axes, min_rotation_deg)
     x_name = "T_base_camera" if problem.setup == "eye-to-hand" else "T_tcp_camera"
     y_name = "T_tcp_board" if problem.setup == "eye-to-hand" else "T_base_board"
     if max_deg < min_rotation_deg:
@@ -87,12 +129,6 @@ def check_problem(problem: CalibrationProblem, min_frames: int = 3,
             f"the tool rotates by at most {max_deg:.2f} deg between frames (< {min_rotation_deg:g}"
             f" deg): {x_name} and {y_name} cannot be separated (their translations and rotation "
             "are undetermined); add poses with larger tilts about two axes")
-    use = ang >= np.deg2rad(min(2.0, 0.5 * min_rotation_deg))
-    a = axes[use]
-    w, v = np.linalg.eigh(a.T @ a)
-    u = v[:, -1]
-    dev = np.rad2deg(np.arccos(np.clip(np.abs(a @ u), 0.0, 1.0)))
-    spread = float(dev.max())
     if spread < parallel_tol_deg:
         u = np.round(u * np.sign(u[np.argmax(np.abs(u))]), 2) + 0.0   # no '-0.00'
         raise DegenerateDataError(

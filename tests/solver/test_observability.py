@@ -92,3 +92,26 @@ def test_information_report_names_weak_and_missing_parameters():
     singular = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 1.0], [0.0, 1.0, 1.0]])
     with pytest.raises(DegenerateDataError, match="do not determine b, c"):
         information_report(singular, names)
+
+
+def test_degenerate_subsets_agree_with_check_problem(synthetic_scene):
+    """The bootstrap's batch test gives check_problem's verdict on every subset: frames that
+    rotate about one axis, by too little, too few frames, and sound subsets mixed."""
+    from armcal.solver.observability import degenerate_subsets
+
+    motions = ([_motion([0, 0, a], [a, 0, 0]) for a in (0, 20, 40, 60)]         # about z only
+               + [_motion([1, 1, 0], [0, 5, 0]), _motion([0.5, 0, 0.5], [3, 0, 0])]  # tiny
+               + [_motion([25, 0, 10], [0, 10, 5]), _motion([0, 30, -20], [5, 0, 10])])
+    problem = _problem_from_tool_motions(synthetic_scene, motions)
+    rng = np.random.default_rng(0)
+    subsets = [[0, 1, 2, 3], [0, 4, 5], [0, 1], [0, 4, 5, 6], [1, 2, 7], list(range(8))]
+    subsets += [sorted(set(rng.integers(0, 8, rng.integers(2, 9)).tolist())) for _ in range(40)]
+    expected = []
+    for frames in subsets:
+        try:
+            check_problem(problem, frames=frames)
+            expected.append(False)
+        except DegenerateDataError:
+            expected.append(True)
+    assert degenerate_subsets(problem, subsets).tolist() == expected
+    assert True in expected and False in expected
