@@ -147,3 +147,22 @@ def test_import_in_one_process_on_request(rendered_session, tmp_path, monkeypatc
     assert code == 0, output
     assert "board found in 14 of 14 frames" in output
     assert len(list((tmp_path / "s" / "cache" / "detections").glob("*.json"))) == 14
+
+
+def _die(job):
+    """A worker that dies as a killed one does (SIGKILL, the OOM killer)."""
+    import os
+
+    os._exit(9)
+
+
+def test_a_worker_that_dies_fails_the_import_in_one_line(rendered_session, tmp_path,
+                                                          monkeypatch):
+    import armcal.capture.store.importer as importer_module
+
+    monkeypatch.setattr(importer_module, "_load_frame", _die)
+    exported = export_session(rendered_session, tmp_path / "x")
+    code, output = import_into(exported, tmp_path / "s")
+    assert code == 1, output
+    assert "a worker process died" in output and "Traceback" not in output
+    assert not (tmp_path / "s").exists() and not list(tmp_path.glob(".s.importing-*"))
