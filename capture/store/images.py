@@ -105,7 +105,10 @@ def area_mean(grey: np.ndarray, width: int, height: int) -> np.ndarray:
     if W < width or H < height:   # enlarging: INTER_AREA interpolates instead
         return cv2.resize(grey.astype(np.float32), (width, height),
                           interpolation=cv2.INTER_AREA).astype(np.float64)
-    integral = cv2.integral(np.ascontiguousarray(grey), sdepth=cv2.CV_64F)   # (H + 1, W + 1)
+    # exact integer sums; 32-bit while they fit (8.4 megapixels of 8-bit grey: OpenCV's double
+    # integral costs ~20 ms on its first call in a process, the 32-bit one ~1 ms)
+    depth = cv2.CV_32S if H * W * 255 < 2**31 and grey.dtype == np.uint8 else cv2.CV_64F
+    integral = cv2.integral(np.ascontiguousarray(grey), sdepth=depth)   # (H + 1, W + 1)
 
     def corners(n: int, size: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         at = np.linspace(0.0, size, n + 1)
@@ -114,7 +117,7 @@ def area_mean(grey: np.ndarray, width: int, height: int) -> np.ndarray:
 
     y0, y1, fy = corners(height, H)
     x0, x1, fx = corners(width, W)
-    rows = integral[y0] * (1.0 - fy)[:, None] + integral[y1] * fy[:, None]
+    rows = integral[y0].astype(np.float64) * (1.0 - fy)[:, None] + integral[y1] * fy[:, None]
     F = rows[:, x0] * (1.0 - fx) + rows[:, x1] * fx                     # (height+1, width+1)
     sums = F[1:, 1:] - F[:-1, 1:] - F[1:, :-1] + F[:-1, :-1]
     return np.round(sums / ((W / width) * (H / height)), 6)

@@ -147,17 +147,25 @@ def _init_worker(parent_pid: int) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the importing process's to handle
 
 
+#: Frames each worker may be ahead of the process that stores them (~1 MB each in flight).
+AHEAD = 4
+
+
 class _FrameLoader:
     """:func:`_load_frame` over ``jobs`` in order, in ``workers`` processes, at most
-    ``2 * workers`` frames ahead of the consumer (so a slow disk write never piles decoded
+    ``AHEAD * workers`` frames ahead of the consumer (so a slow disk write never piles decoded
     frames up in memory). One process: in this one."""
 
     def __init__(self, jobs: list[tuple], workers: int):
         self.jobs, self.pool, self.pending = iter(jobs), None, deque()
         if workers > 1 and len(jobs) > 1:
+            # numpy loads numpy.ma on the first np.unique or np.median of a process (~15 ms):
+            # once here, where the forked workers inherit it
+            import numpy.ma  # noqa: F401
+
             self.pool = ProcessPoolExecutor(min(workers, len(jobs)), initializer=_init_worker,
                                             initargs=(os.getpid(),))
-            for _ in range(2 * workers):
+            for _ in range(AHEAD * workers):
                 self._submit()
 
     def _submit(self) -> None:
@@ -179,10 +187,11 @@ class _FrameLoader:
             self.pool.shutdown(wait=True, cancel_futures=True)
 
 
-def _first_images(pairs, first: np.ndarray):
-    """(name, image) of the first pairs, decoded lazily (the first is already)."""
-    yield pairs[0][0].name, first
-    for path, entry in pairs[1:]:
+def _first_images(pairs, first: np.ndarray | None):
+    """(name, image) of the first pairs, decoded lazily (the first may be already)."""
+    if first is not None:
+        yield pairs[0][0].name, first
+    for path, entry in pairs[0 if first is None else 1:]:
         yield lambda path=path, entry=entry: (path.name, _read_image_bytes(path, entry.where)[2])
 
 
@@ -233,7 +242,8 @@ def _add_frame(writer: SessionWriter, image_path: Path, entry: PoseEntry, data: 
         raise InputError(f"{entry.where}: image {image_path.name} is {this_size[0]}x"
                          f"{this_size[1]} but the intrinsics are for "
                          f"{intrinsics.width}x{intrinsics.height}")
-    writer.add_frame(data, entry.T_base_tcp, source=f"{entry.where}; image {image_path.name}")
+    writer.add_frame(data, entry.T_base_tcp, source=f"{entry.where}; image {image_path.name}",
+                     sha256=digest)
     if seen is not None:
         inspections.append((digest, seen))
     return this_size
@@ -271,19 +281,25 @@ def import_session(images_dir: Path, poses_path: Path, board: BoardSpec, out: Pa
         size = None
         contents: dict[str, tuple[str, PoseEntry]] = {}
         inspections: list[tuple[str, dict]] = []
-        # the first frame here (its pixels probe the board size), the others in the workers
-        loader = _FrameLoader([(path, entry.where, inspect) for path, entry in pairs[1:]],
-                              workers)
+        # with ``inspect`` every frame goes through the workers, and the board-size probe
+        # (which decodes the first frames here) runs only when the first frame shows no board
+        first_here = inspect is None and bool(pairs)
+        loader = _FrameLoader([(path, entry.where, inspect)
+                               for path, entry in pairs[1 if first_here else 0:]], workers)
         try:
             loaded = iter(loader)
-            if pairs:
+            if first_here:
                 data, first_size, pixels = _read_image_bytes(pairs[0][0], pairs[0][1].where)
-                first = (data, first_size, image_sha256(data),
-                         inspect(pixels) if inspect is not None else None)
                 check_board_size(_first_images(pairs, pixels), board, "--board",
                                  "correct the board file:")
                 del pixels
-                loaded = itertools.chain([first], loader)
+                loaded = itertools.chain([(data, first_size, image_sha256(data), None)], loader)
+            elif pairs:
+                first = next(loaded)
+                if not first[3].get("found", True):
+                    check_board_size(_first_images(pairs, None), board, "--board",
+                                     "correct the board file:")
+                loaded = itertools.chain([first], loaded)
             for k, ((image_path, entry), (data, this_size, digest, seen)) in enumerate(
                     zip(pairs, loaded, strict=True)):
                 size = _add_frame(writer, image_path, entry, data, this_size, digest, seen,

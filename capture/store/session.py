@@ -325,11 +325,12 @@ class SessionWriter:
     def add_frame(self, image: np.ndarray | bytes, T_base_tcp: np.ndarray, *,
                   joints=None, tcp_offset=None, robot_time: float | None = None,
                   camera_time: float | None = None, plan_index: int | None = None,
-                  source: str | None = None) -> FrameRecord:
+                  source: str | None = None, sha256: str | None = None) -> FrameRecord:
         """Store one frame: the PNG first (atomically), then its record.
 
-        ``image`` is a uint8 array (encoded as PNG) or the bytes of a PNG file. ``T_base_tcp`` is
-        (4, 4), metres; ``joints`` (6,) rad; ``tcp_offset`` (6,) UR pose.
+        ``image`` is a uint8 array (encoded as PNG) or the bytes of a PNG file (``sha256``: their
+        digest, when the caller has it already). ``T_base_tcp`` is (4, 4), metres; ``joints``
+        (6,) rad; ``tcp_offset`` (6,) UR pose.
         """
         data = image if isinstance(image, bytes) else encode_png(np.asarray(image))
         index = len(self.session.frames) + 1
@@ -337,7 +338,8 @@ class SessionWriter:
         rel = f"{FRAMES_DIR}/{frame_id}.png"
         write_atomic(self.path / rel, data)
         record = FrameRecord(
-            index=index, id=frame_id, image=rel, image_sha256=image_sha256(data),
+            index=index, id=frame_id, image=rel,
+            image_sha256=sha256 if sha256 is not None and data is image else image_sha256(data),
             T_base_tcp=np.asarray(T_base_tcp, dtype=float),
             joints=None if joints is None else np.asarray(joints, dtype=float),
             tcp_offset=None if tcp_offset is None else np.asarray(tcp_offset, dtype=float),

@@ -133,7 +133,8 @@ def canonical_order(grey: np.ndarray, corners_px: np.ndarray, cols: int, rows: i
         return ux * vy - uy * vx
 
     right = [f for f in orders if handed(f(grid)) > 0] or orders
-    square = float(np.median(local_square_px(grid)))
+    d = np.sort(local_square_px(grid))        # the median (np.median's first call in a
+    square = float(0.5 * (d[(d.size - 1) // 2] + d[d.size // 2]))  # process: +12 ms)
     k = max(1, int(0.3 * square)) | 1
     # smooth only the board's box (with a margin for the filter): the parity test reads the
     # square centres, all inside it; they are read once and re-ordered with the grid
