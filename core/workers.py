@@ -41,3 +41,11 @@ def exit_with_parent(parent_pid: int) -> None:
                 os._exit(1)
 
     threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
+
+
+def init_quiet_worker(parent_pid: int) -> None:
+    """Pool initializer: end with the parent (:func:`exit_with_parent`) and leave Ctrl-C to
+    it (a terminal's SIGINT reaches the whole process group; the parent stops the work and
+    reports once, the workers print no tracebacks)."""
+    exit_with_parent(parent_pid)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)

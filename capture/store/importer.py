@@ -14,7 +14,6 @@ import itertools
 import os
 import re
 import shutil
-import signal
 import tempfile
 from collections import deque
 from collections.abc import Callable
@@ -37,7 +36,7 @@ from armcal.capture.store.session import (
 from armcal.capture.store.verify import resolve_inside
 from armcal.core.errors import InputError
 from armcal.core.frames import Setup
-from armcal.core.workers import exit_with_parent
+from armcal.core.workers import init_quiet_worker
 from armcal.solver.board import BoardSpec
 from armcal.solver.camera_model import Intrinsics
 
@@ -142,11 +141,6 @@ def _load_frame(job: tuple) -> tuple[bytes, tuple[int, int], str, dict | None]:
     return data, size, image_sha256(data), inspect(pixels) if inspect is not None else None
 
 
-def _init_worker(parent_pid: int) -> None:
-    exit_with_parent(parent_pid)
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the importing process's to handle
-
-
 #: Frames each worker may be ahead of the process that stores them (~1 MB each in flight).
 AHEAD = 4
 
@@ -163,7 +157,7 @@ class _FrameLoader:
             # once here, where the forked workers inherit it
             import numpy.ma  # noqa: F401
 
-            self.pool = ProcessPoolExecutor(min(workers, len(jobs)), initializer=_init_worker,
+            self.pool = ProcessPoolExecutor(min(workers, len(jobs)), initializer=init_quiet_worker,
                                             initargs=(os.getpid(),))
             for _ in range(AHEAD * workers):
                 self._submit()
