@@ -84,9 +84,8 @@ def frame_fingerprints(session, frames=None) -> list[dict]:
 def solve_provenance(session, frames=None) -> dict:
     """The ``inputs`` keys a solve of ``session`` adds: frames_seen, board, image_size."""
     frames = session.frames if frames is None else frames
-    first = session.read_image(session.frames[0])
     return {"board": session.header.board.to_dict(),
-            "image_size": [int(first.shape[1]), int(first.shape[0])],
+            "image_size": list(session.image_size(session.frames[0])),
             "frames_seen": frame_fingerprints(session, frames)}
 
 
@@ -193,9 +192,8 @@ def check_compatible(calibration, session) -> None:
     than ``calibration`` (every reason in the one line)."""
     if not session.frames:
         raise InputError(f"{session.path}: the session has no frames")
-    first = session.read_image(session.frames[0])
     problems = compatibility_problems(calibration, session,
-                                      (int(first.shape[1]), int(first.shape[0])))
+                                      session.image_size(session.frames[0]))
     if problems:
         raise InputError(f"{session.path} does not match {calibration.where}: "
                          + "; ".join(problems))

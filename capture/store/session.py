@@ -163,6 +163,19 @@ class Session:
                              "checked (it no longer matches its recorded checksum)")
         return decode_image(data, str(path), f"of frame {frame.id}")
 
+    def image_size(self, frame: FrameRecord) -> tuple[int, int]:
+        """(width, height) of the frame's image from its PNG header (checked against the
+        record like :meth:`read_image`, without decoding the pixels)."""
+        path = self.image_path(frame)
+        data = path.read_bytes()
+        if image_sha256(data) != frame.image_sha256:
+            raise InputError(f"{path}: the image of frame {frame.id} changed after it was "
+                             "checked (it no longer matches its recorded checksum)")
+        if data[:8] == PNG_SIGNATURE and data[12:16] == b"IHDR":
+            return int.from_bytes(data[16:20], "big"), int.from_bytes(data[20:24], "big")
+        image = decode_image(data, str(path), f"of frame {frame.id}")
+        return int(image.shape[1]), int(image.shape[0])
+
     @property
     def cache_dir(self) -> Path:
         return self.path / CACHE_DIR
@@ -250,6 +263,10 @@ def load_session(path: Path, *, verify_images: bool = True) -> Session:
     if verify_images:
         verify_frame_files(path, located, path / CACHE_DIR, warnings)
     return Session(path, header, frames, skips, intrinsics, warnings, closed)
+
+
+#: The first eight bytes of every PNG file.
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
 
 def image_sha256(data: bytes) -> str:

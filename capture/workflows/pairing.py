@@ -24,7 +24,6 @@ import numpy as np
 
 from armcal.capture.workflows.problem import SessionProblem
 from armcal.core.errors import InputError
-from armcal.core.transforms import rotation_angle_between
 from armcal.solver.initial_guess import board_pose
 
 #: Corners a frame needs for its board pose to be checked.
@@ -43,12 +42,25 @@ class PairingReport:
     shift: int | None
 
 
+#: Rows of the pairwise angle matrix computed at once (bounds the (rows, n, 3, 3) products).
+ANGLE_BLOCK = 128
+
+
 def _angles(Ts: list[np.ndarray]) -> np.ndarray:
-    n = len(Ts)
+    """(n, n) angles (deg) between the rotations of every pair of (4, 4) poses, with
+    :func:`~armcal.core.transforms.rotation_angle_between`'s formula, vectorised (400
+    frames: 80 000 pairs)."""
+    R = np.array([np.asarray(T, float)[:3, :3] for T in Ts])
+    n = len(R)
     A = np.zeros((n, n))
-    for i in range(n):
-        for j in range(i + 1, n):
-            A[i, j] = A[j, i] = np.degrees(rotation_angle_between(Ts[i], Ts[j]))
+    for i0 in range(0, n, ANGLE_BLOCK):
+        M = np.einsum("iba,jbc->ijac", R[i0:i0 + ANGLE_BLOCK], R)      # R_i^T R_j
+        s = 0.5 * np.linalg.norm(np.stack([M[..., 2, 1] - M[..., 1, 2],
+                                           M[..., 0, 2] - M[..., 2, 0],
+                                           M[..., 1, 0] - M[..., 0, 1]], axis=-1), axis=-1)
+        c = (np.trace(M, axis1=-2, axis2=-1) - 1.0) / 2.0
+        A[i0:i0 + ANGLE_BLOCK] = np.degrees(np.arctan2(s, c))
+    np.fill_diagonal(A, 0.0)
     return A
 
 

@@ -46,9 +46,8 @@ class SessionProblem:
 
 
 def image_size_of(session: Session) -> tuple[int, int]:
-    """(width, height) of the session's images (read from the first frame)."""
-    image = session.read_image(session.frames[0])
-    return int(image.shape[1]), int(image.shape[0])
+    """(width, height) of the session's images (the first frame's PNG header)."""
+    return session.image_size(session.frames[0])
 
 
 def content_hash(session: Session, intrinsics: Intrinsics | None) -> str:

@@ -78,3 +78,21 @@ def test_one_replaced_pose_is_a_warning_naming_it(setup):
     report = check_pairing(sp, ui)
     assert report.disagreeing == ("frame_005",)
     assert len(ui.lines) == 1 and ui.lines[0].startswith("frame frame_005 detects the board well")
+
+
+def test_pairwise_angles_are_the_scalar_formula_vectorised():
+    """The (n, n) angle matrix (in blocks of rows) against rotation_angle_between pair by
+    pair, over more frames than one block, with a pair a nanoradian apart."""
+    from scipy.spatial.transform import Rotation
+
+    from armcal.capture.workflows.pairing import ANGLE_BLOCK, _angles
+    from armcal.core.transforms import make_T, rotation_angle_between
+
+    Ts = [make_T(R, np.zeros(3)) for R in Rotation.random(ANGLE_BLOCK + 20,
+                                                          random_state=2).as_matrix()]
+    Ts.append(Ts[0] @ make_T(Rotation.from_rotvec([1e-9, 0, 0]).as_matrix(), np.zeros(3)))
+    A = _angles(Ts)
+    for i, j in [(0, len(Ts) - 1), (3, 140), (140, 3), (5, 5), (ANGLE_BLOCK, 1)]:
+        expected = 0.0 if i == j else np.degrees(rotation_angle_between(Ts[i], Ts[j]))
+        assert A[i, j] == pytest.approx(expected, abs=1e-12)
+    assert np.allclose(A, A.T, atol=1e-12)

@@ -64,6 +64,18 @@ def test_images_are_lossless_png(tmp_path):
     np.testing.assert_array_equal(load_session(tmp_path / "s").read_image(frame), noisy)
 
 
+def test_image_size_comes_from_the_png_header_and_is_checked(tmp_path):
+    writer = SessionWriter.create(tmp_path / "s", SessionHeader(setup="eye-in-hand", board=BOARD))
+    grey = writer.add_frame(np.zeros((37, 53), np.uint8), np.eye(4))
+    colour = writer.add_frame(np.zeros((41, 29, 3), np.uint8), np.eye(4))
+    session = load_session(tmp_path / "s")
+    assert session.image_size(grey) == (53, 37) and session.image_size(colour) == (29, 41)
+    path = session.image_path(colour)
+    path.write_bytes(path.read_bytes()[:-1] + b"x")          # changed after the load
+    with pytest.raises(InputError, match="no longer matches its recorded checksum"):
+        session.image_size(colour)
+
+
 def test_create_refuses_a_non_empty_folder(tmp_path):
     _new_session(tmp_path / "s", 1)
     with pytest.raises(InputError, match="already exists"):
