@@ -25,6 +25,7 @@ import numpy as np
 from armcal.solver.lsq import free_indices, residuals_and_jacobian
 from armcal.solver.residuals import start_vector
 from armcal.solver.result import CalibrationResult
+from armcal.solver.segments import frame_gram, row_slots
 
 #: Resamples with fewer distinct frames than this are checked for degeneracy (too few frames,
 #: rotation about one axis) and left out like a failed re-solve; larger ones cannot be
@@ -34,15 +35,11 @@ DEGENERACY_CHECK_MAX_FRAMES = 40
 
 def _per_frame(rows_frame: np.ndarray, J: np.ndarray, r: np.ndarray, F: int):
     """Sums of J^T J (F, n, n) and J^T r (F, n) over the rows of each frame (rows sorted)."""
-    n = J.shape[1]
-    H, g = np.zeros((F, n, n)), np.zeros((F, n))
     if rows_frame.size == 0:
-        return H, g
-    starts = np.flatnonzero(np.r_[True, np.diff(rows_frame) != 0])
-    frames = rows_frame[starts]
-    H[frames] += np.add.reduceat(J[:, :, None] * J[:, None, :], starts)
-    g[frames] += np.add.reduceat(J * r[:, None], starts)
-    return H, g
+        return np.zeros((F, J.shape[1], J.shape[1])), np.zeros((F, J.shape[1]))
+    slots = row_slots(rows_frame, F)
+    return (frame_gram(J, J, rows_frame, F, slots),
+            frame_gram(J, r[:, None], rows_frame, F, slots)[..., 0])
 
 
 @dataclass(frozen=True)

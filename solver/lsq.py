@@ -25,6 +25,7 @@ from scipy.optimize import least_squares
 from armcal.solver.blas_threads import single_threaded
 from armcal.solver.residuals import N_GLOBAL, Layout, corner_errors_px, evaluate
 from armcal.solver.robot_error import delta_covariance_diagonal
+from armcal.solver.segments import frame_gram, row_slots
 
 
 @dataclass(frozen=True)
@@ -126,7 +127,7 @@ class _Reduced:
         self.didx = np.arange(N_GLOBAL + layout.n_intr, layout.n_params)
         F = layout.n_frames
         self.row_frame = np.repeat(layout.frame_index, 2)
-        self.starts = 2 * np.searchsorted(layout.frame_index, np.arange(F))
+        self.row_slots = row_slots(self.row_frame, F)
         self.bd_indices = (6 * self.row_frame[:, None] + np.arange(6)).ravel()
         self.key = None
         self.lin = None          # (g, delta', S) of the last Jacobian, to predict delta'(g)
@@ -161,12 +162,8 @@ class _Reduced:
 
     def _frame_sum(self, A: np.ndarray, B: np.ndarray) -> np.ndarray:
         """(F, 6, m): per frame, the sum over its corner rows of ``A[r]^T B[r]`` for (2P, 6)
-        ``A`` and (2P, m) ``B``; a batched product when every frame has the same corners."""
-        n = self.L.points_per_frame
-        if n:
-            F = self.L.n_frames
-            return np.swapaxes(A.reshape(F, 2 * n, 6), 1, 2) @ B.reshape(F, 2 * n, -1)
-        return np.add.reduceat(A[:, :, None] * B[:, None, :], self.starts)
+        ``A`` and (2P, m) ``B`` (batched, :func:`armcal.solver.segments.frame_gram`)."""
+        return frame_gram(A, B, self.row_frame, self.L.n_frames, self.row_slots)
 
     def prior_weights(self, d: np.ndarray) -> np.ndarray:
         """(F, 6) IRLS weights of the pose prior rows: 1 (Gaussian prior), or the robust loss's

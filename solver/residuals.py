@@ -35,6 +35,7 @@ from armcal.core.rotations import hat
 from armcal.core.transforms import invert_T, make_T
 from armcal.solver.camera_model import Intrinsics
 from armcal.solver.problem import CalibrationProblem
+from armcal.solver.segments import blocks, row_slots, unblock
 
 N_GLOBAL = 13
 
@@ -115,14 +116,17 @@ class Layout:
         return len(self.frame_ids)
 
     @cached_property
+    def point_slots(self) -> tuple[int, np.ndarray | None]:
+        """:func:`armcal.solver.segments.row_slots` of the corners: the most corners of a frame
+        and each corner's slot in (F, most) blocks (None: every frame has that many)."""
+        return row_slots(self.frame_index, self.n_frames)
+
+    @property
     def points_per_frame(self) -> int:
         """Corners per frame when every frame has the same number (their rows are then (F, n)
-        blocks and per-frame products are batched matrix products); 0 otherwise."""
-        F, P = self.n_frames, self.frame_index.size
-        if F == 0 or P % F:
-            return 0
-        n = P // F
-        return n if np.array_equal(self.frame_index, np.repeat(np.arange(F), n)) else 0
+        blocks as they are); 0 otherwise (blocks padded with zero rows)."""
+        longest, slots = self.point_slots
+        return longest if slots is None else 0
 
     @property
     def n_points(self) -> int:
@@ -260,12 +264,14 @@ def _times(A: np.ndarray, M: np.ndarray) -> np.ndarray:
 
 def _by_frame(layout: Layout, A: np.ndarray, M: np.ndarray) -> np.ndarray:
     """``A[p] @ M[frame of p]`` for (P, k, 3) ``A`` and (F, 3, m) ``M``: one batched product
-    of (F, n k, 3) blocks when every frame has n corners, else per corner."""
-    n = layout.points_per_frame
-    if n:
-        P, k = A.shape[:2]
-        return (A.reshape(layout.n_frames, n * k, A.shape[-1]) @ M).reshape(P, k, M.shape[-1])
-    return A @ M[layout.frame_index]
+    of (F, n k, 3) per-frame blocks (:mod:`armcal.solver.segments`)."""
+    F = layout.n_frames
+    if F == 0 or A.shape[0] == 0:
+        return A @ M[layout.frame_index]
+    longest, slots = layout.point_slots
+    k = A.shape[1]
+    out = blocks(A, F, longest, slots).reshape(F, longest * k, A.shape[-1]) @ M
+    return unblock(out.reshape(F, longest, k, M.shape[-1]), slots)
 
 
 def evaluate(layout: Layout, theta: np.ndarray, jacobian: bool | str = False):

@@ -268,25 +268,42 @@ def test_inner_block_solve_survives_a_singular_block():
 
 
 @pytest.mark.parametrize("setup", SETUPS)
-def test_frame_batched_products_equal_the_per_corner_ones(synthetic_scene, setup):
-    """Frames with equal corner counts take batched (F, n, ...) products; the per-corner path
-    (frames of different counts) must give the same residuals and Jacobian blocks."""
-    import dataclasses
+def test_frame_batched_products_equal_the_per_corner_ones(synthetic_scene, setup, monkeypatch):
+    """Per-frame products run as batched (F, n, ...) blocks, padded with zero rows when frames
+    have different corner counts: the same residuals and Jacobian blocks as the plain
+    per-corner products, for equal and unequal frames."""
+    import armcal.solver.residuals as residuals_module
 
     problem, truth = synthetic_scene(41, setup=setup, n_poses=6)
-    L = make_layout(problem, corrections=True, refine_intrinsics=True, sigma_px=0.15)
-    assert L.points_per_frame > 0
+    masks = [np.arange(o.corner_ids.size) % (k + 2) != 1 if k in (1, 4) else
+             np.ones(o.corner_ids.size, bool) for k, o in enumerate(problem.observations)]
     he = truth.hand_eye
-    theta = start_vector(L, he.T_mount_camera, he.T_mount_board, he.square_size, truth.delta)
-    theta = theta + np.random.default_rng(1).normal(size=theta.size) * 1e-2
-    per_corner = dataclasses.replace(L)
-    per_corner.__dict__["points_per_frame"] = 0          # force the general path
-    for jac in (False, "delta", True):
-        a, b = evaluate(L, theta, jacobian=jac), evaluate(per_corner, theta, jacobian=jac)
-        for x, y in zip((a,) if jac is False else a, (b,) if jac is False else b, strict=True):
-            if x is not None:
-                assert np.allclose(x, y, rtol=0, atol=1e-12 * np.abs(y).max())
-    uneven = make_layout(problem, point_mask=[np.arange(o.corner_ids.size) != 3
-                                              if k == 2 else np.ones(o.corner_ids.size, bool)
-                                              for k, o in enumerate(problem.observations)])
-    assert uneven.points_per_frame == 0
+    rng = np.random.default_rng(1)
+    for point_mask in (None, masks):
+        L = make_layout(problem, point_mask=point_mask, corrections=True,
+                        refine_intrinsics=True, sigma_px=0.15)
+        assert (L.points_per_frame > 0) == (point_mask is None)
+        theta = start_vector(L, he.T_mount_camera, he.T_mount_board, he.square_size, truth.delta)
+        theta = theta + rng.normal(size=theta.size) * 1e-2
+        batched = [evaluate(L, theta, jacobian=j) for j in (False, "delta", True)]
+        with monkeypatch.context() as m:
+            m.setattr(residuals_module, "_by_frame",
+                      lambda layout, A, M: A @ M[layout.frame_index])
+            plain = [evaluate(L, theta, jacobian=j) for j in (False, "delta", True)]
+        for a, b in zip([batched[0], *batched[1], *batched[2]],
+                        [plain[0], *plain[1], *plain[2]], strict=True):
+            if b is not None:
+                assert np.allclose(a, b, rtol=0, atol=1e-12 * np.abs(b).max())
+
+
+def test_frame_gram_pads_unequal_frames_exactly():
+    """Per-frame sums of outer products, frames of 0 to 7 rows, against a loop."""
+    from armcal.solver.segments import frame_gram
+
+    rng = np.random.default_rng(3)
+    rows_frame = np.repeat(np.arange(6), [3, 0, 7, 1, 7, 2])
+    A, B = rng.normal(size=(rows_frame.size, 4)), rng.normal(size=(rows_frame.size, 2))
+    got = frame_gram(A, B, rows_frame, 6)
+    for f in range(6):
+        sel = rows_frame == f
+        assert np.allclose(got[f], A[sel].T @ B[sel], atol=1e-13)
