@@ -25,7 +25,7 @@ from armcal.capture.store.records import FrameRecord
 from armcal.capture.store.session import Session, load_session
 from armcal.capture.workflows.ui import UI
 from armcal.core.errors import InputError
-from armcal.core.workers import default_workers, exit_with_parent
+from armcal.core.workers import default_workers, init_quiet_worker
 from armcal.solver.board import BoardSpec
 from armcal.solver.detection.cascade import detect_board
 from armcal.solver.detection.types import Detection, DetectorSettings
@@ -75,10 +75,6 @@ def cache_detections(session: Session, entries, settings: DetectorSettings,
         store(session.cache_dir / "detections" / f"{cache_key(digest, board, settings)}.json",
               data)
     store_fingerprints(session, store.fingerprints)
-
-
-def _init_worker(parent_pid: int) -> None:
-    exit_with_parent(parent_pid)
 
 
 #: Frames probed for an off-by-one board size before a full detection run.
@@ -134,7 +130,7 @@ def detect_session(session: Session, settings: DetectorSettings | None = None, *
         if not jobs:
             pass
         elif n_workers > 1:
-            with ProcessPoolExecutor(max_workers=n_workers, initializer=_init_worker,
+            with ProcessPoolExecutor(max_workers=n_workers, initializer=init_quiet_worker,
                                      initargs=(os.getpid(),)) as pool:
                 outputs = pool.map(_detect_file, jobs)
                 done = _collect(todo, outputs, results, done, total, progress, store)

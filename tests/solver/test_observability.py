@@ -114,4 +114,4 @@ def test_degenerate_subsets_agree_with_check_problem(synthetic_scene):
         except DegenerateDataError:
             expected.append(True)
     assert degenerate_subsets(problem, subsets).tolist() == expected
-    assert True in expected and False in expected
+    assert any(expected) and not all(expected)   # both verdicts occur
