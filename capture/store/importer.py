@@ -141,8 +141,9 @@ def _load_frame(job: tuple) -> tuple[bytes, tuple[int, int], str, dict | None]:
     return data, size, image_sha256(data), inspect(pixels) if inspect is not None else None
 
 
-#: Frames each worker may be ahead of the process that stores them (~1 MB each in flight).
-AHEAD = 4
+#: Frames each worker may be ahead of the process that stores them: each is its encoded PNG
+#: in flight (~1 MB at 1280x720, ~20 MB at 12 megapixels); 4 was no faster on 25 frames.
+AHEAD = 2
 
 
 class _FrameLoader:
