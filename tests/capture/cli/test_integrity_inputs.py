@@ -168,14 +168,6 @@ def bad_board_session(rendered_session, tmp_path_factory):
     return session
 
 
-@pytest.fixture(scope="module")
-def calibration(rendered_session, tmp_path_factory):
-    out = tmp_path_factory.mktemp("cal") / "calibration.yaml"
-    code, output = run("solve", rendered_session, "-o", out, "--bootstrap", "0", "--folds", "0")
-    assert code == 0, output
-    return out
-
-
 @pytest.mark.parametrize("command", ["import", "detect", "intrinsics", "solve", "validate",
                                      "report", "check", "plan", "capture"])
 def test_brackets_in_messages_are_printed_verbatim(command, bad_board_session, folder, tmp_path,
@@ -187,7 +179,7 @@ def test_brackets_in_messages_are_printed_verbatim(command, bad_board_session, f
         "type": "checkerboard", "inner_corners": [9], "square_size": 0.025}}))
     args = {"import": ["import", folder / "images", "--poses", folder / "poses.csv", "--board",
                        folder / "bad.yaml", "--out", tmp_path / "s"],
-            "validate": ["validate", request.getfixturevalue("calibration") if command ==
+            "validate": ["validate", request.getfixturevalue("solved") if command ==
                          "validate" else None, bad_board_session],
             "check": ["check", "--config", cell], "plan": ["plan", "--config", cell],
             "capture": ["capture", "--config", cell, "--out", tmp_path / "c", "--yes"]}.get(
