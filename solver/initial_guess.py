@@ -150,8 +150,11 @@ def chi2_median(dof: float) -> float:
 
 
 #: The closed-form methods see at most this many frames (picked for spread in pose): five of
-#: them use every pair of frames, which grows as N^2; a start needs no more (bench/bench_speed.py).
-MAX_CLOSED_FORM_FRAMES = 24
+#: them use every pair of frames, which grows as N^2. Measured on the 25-frame bench session:
+#: the seven take 19 ms on 24 frames and 6 ms on 12, their starts' RMS differ by < 0.6 px and
+#: the refined solutions agree to the last printed digit (bench_realistic, the real datasets);
+#: a start needs no more.
+MAX_CLOSED_FORM_FRAMES = 12
 
 
 def spread_subset(T_base_tcp: np.ndarray, k: int) -> np.ndarray:

@@ -26,6 +26,7 @@ import dataclasses
 import numpy as np
 
 from armcal.core.transforms import rotation_angle_between
+from armcal.solver.blas_threads import single_threaded
 from armcal.solver.findings import findings
 from armcal.solver.initial_guess import InitialGuess, initial_guess
 from armcal.solver.lsq import Fit, fit, fit_trimmed, free_indices
@@ -194,7 +195,13 @@ def solve(problem: CalibrationProblem, options: SolveOptions | None = None,
     """Calibrate: the two transforms and the square size that best explain every corner.
 
     Raises :class:`~armcal.core.errors.DegenerateDataError` when the data cannot determine
-    them."""
+    them. BLAS runs on one thread inside (:mod:`armcal.solver.blas_threads`)."""
+    with single_threaded():
+        return _solve(problem, options, guess)
+
+
+def _solve(problem: CalibrationProblem, options: SolveOptions | None,
+           guess: InitialGuess | None) -> CalibrationResult:
     opt = options or SolveOptions()
     base_report = check_problem(problem)
     guess = guess or initial_guess(problem)

@@ -150,7 +150,19 @@ class SolveOutcome:
 
 def solve_session(session_dir: Path, request: SolveRequest | None = None,
                   ui: UI | None = None) -> SolveOutcome:
-    """Detect (cached), solve, bootstrap, cross-validate: the record ``armcal solve`` writes."""
+    """Detect (cached), solve, bootstrap, cross-validate: the record ``armcal solve`` writes.
+
+    BLAS runs on one thread throughout: every matrix here is small or tall and thin, and the
+    OpenBLAS that OpenCV bundles, left multi-threaded, made the closed-form start 2.5x slower
+    (its threads are woken for each small product; bench/bench_speed.py)."""
+    from armcal.solver.blas_threads import single_threaded
+
+    with single_threaded():
+        return _solve_session(session_dir, request, ui)
+
+
+def _solve_session(session_dir: Path, request: SolveRequest | None,
+                   ui: UI | None) -> SolveOutcome:
     from armcal.solver.refine import solve
     from armcal.solver.uncertainty import bootstrap, jacobian_uncertainty
 

@@ -86,3 +86,51 @@ def test_chi2_median_matches_scipy_stats():
 
     for dof in (1, 2, 5, 7.5, 12, 100):
         assert chi2_median(dof) == pytest.approx(chi2.median(dof), rel=1e-12)
+
+
+def _pose_distance(T_a: np.ndarray, T_b: np.ndarray) -> np.ndarray:
+    """spread_subset's metric: metres apart plus degrees apart counted as 10 mm each."""
+    cos = np.clip((np.einsum("nij,nij->n", T_a[:, :3, :3], T_b[:, :3, :3]) - 1) / 2, -1, 1)
+    return np.linalg.norm(T_a[:, :3, 3] - T_b[:, :3, 3], axis=1) + np.degrees(np.arccos(cos)) * 0.01
+
+
+def test_spread_subset_covers_the_poses(synthetic_scene):
+    """Farthest-point sampling: every pose left out is no farther from the nearest chosen pose
+    than the two closest chosen poses are from each other (a subset bunched in one corner of
+    the workspace, or simply the first k frames, fails this)."""
+    from armcal.solver.initial_guess import spread_subset
+
+    problem, _ = synthetic_scene(26, n_poses=40)
+    T = np.array([o.T_base_tcp for o in problem.observations])
+    assert np.array_equal(spread_subset(T[:9], 12), np.arange(9))
+    chosen = spread_subset(T, 12)
+    assert chosen.size == 12 and np.array_equal(chosen, np.unique(chosen)) and chosen[0] == 0
+    pair = [_pose_distance(T[chosen], np.repeat(T[i][None], 12, 0)) for i in chosen]
+    closest_chosen = min(np.sort(d)[1] for d in pair)
+    left_out = [i for i in range(40) if i not in set(chosen)]
+    nearest = [_pose_distance(T[chosen], np.repeat(T[i][None], 12, 0)).min() for i in left_out]
+    assert max(nearest) <= closest_chosen + 1e-12
+    first = np.arange(12)
+    nearest_first = [_pose_distance(T[first], np.repeat(T[i][None], 12, 0)).min()
+                     for i in range(12, 40)]
+    assert max(nearest_first) > max(nearest)
+
+
+def test_closed_forms_on_a_subset_reach_the_same_solution(synthetic_scene):
+    """The closed forms see 12 of 60 frames (their cost grows with the square of the frames);
+    the start is close to the truth and the refined solution is the one the start from every
+    frame reaches: the optimum does not depend on the start."""
+    from armcal.solver.initial_guess import MAX_CLOSED_FORM_FRAMES
+    from armcal.solver.refine import solve
+
+    problem, truth = synthetic_scene(27, n_poses=60, kinematic_error_mm=1.5, focal_error=0.01)
+    assert MAX_CLOSED_FORM_FRAMES < 60
+    subset, every = initial_guess(problem), initial_guess(problem, max_closed_form_frames=None)
+    X_true = truth.hand_eye.T_mount_camera
+    for guess in (subset, every):
+        # a start: the 1.5 mm arm and the 1 % focal error leave it some mm off, never 10s
+        assert np.linalg.norm(guess.T_mount_camera[:3, 3] - X_true[:3, 3]) < 0.03
+    a, b = solve(problem, guess=subset), solve(problem, guess=every)
+    assert not np.allclose(subset.T_mount_camera, every.T_mount_camera, atol=1e-6)
+    assert np.abs(a.hand_eye.T_mount_camera - b.hand_eye.T_mount_camera).max() < 1e-6
+    assert a.hand_eye.square_size == pytest.approx(b.hand_eye.square_size, rel=1e-6)
