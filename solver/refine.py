@@ -50,6 +50,11 @@ from armcal.solver.robot_error import estimate_robot_sigma
 MIN_CORNERS = 6
 REJECTION_ROUNDS = 4     # rounds that may reject frames / corners (each then re-solved)
 SIGMA_ROUNDS = 6         # robot sigma re-estimation rounds per stage
+#: Convergence tolerance (scipy's ftol and xtol) of the fits before the last stage: they only
+#: choose the arm's level and the outliers, both judged on scales of percent and sigma, and the
+#: last stage starts from them and converges to FINAL_TOL.
+STAGE_TOL = 1e-6
+FINAL_TOL = 1e-10
 
 
 def make_priors(problem: CalibrationProblem, opt: SolveOptions) -> Priors:
@@ -99,6 +104,7 @@ class _Run:
         self.nfev = self.iters = 0
         self.sigma_limited = False
         self.robust_prior = False  # the pose prior is robust until rejection has settled
+        self.tol = STAGE_TOL
 
     def layout(self, corrections: bool) -> Layout:
         return build_layout(self.problem, self.frames, self.masks, self.opt, self.sigma_px,
@@ -113,7 +119,7 @@ class _Run:
         theta0 = start_vector(L, self.X, self.Y, self.s, d0)
         kind = self.opt.loss if loss == "robust" else loss
         f = fit(L, theta0, self.gidx(L), kind, self.opt.loss_scale, self.opt.max_nfev,
-                robust_prior=self.robust_prior and corrections)
+                robust_prior=self.robust_prior and corrections, tol=self.tol)
         self.nfev, self.iters = self.nfev + f.nfev, self.iters + f.iterations
         self.X, self.Y = transforms_of(f.theta)
         self.s = float(f.theta[12] * L.s0)
@@ -180,6 +186,7 @@ def _robust(run: _Run) -> tuple[Layout, Fit]:
         if opt.estimate_robot_sigma:
             L, f = run.settle_sigma(L, f, robust=True)
     run.robust_prior = False                          # rejection settled: the Gaussian model
+    run.tol = FINAL_TOL                               # converged from here on
     if opt.refine_intrinsics:                         # and the camera model freed
         run.free_intr = True
     L, f = run.fit()

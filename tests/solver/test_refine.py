@@ -307,3 +307,27 @@ def test_frame_gram_pads_unequal_frames_exactly():
     for f in range(6):
         sel = rows_frame == f
         assert np.allclose(got[f], A[sel].T @ B[sel], atol=1e-13)
+
+
+def test_loose_stage_tolerance_reaches_the_converged_solution(synthetic_scene, monkeypatch):
+    """The fits before the last stage stop at STAGE_TOL (they only pick the arm's level and the
+    outliers); the answer is the one of a solve that converges every fit to FINAL_TOL: the same
+    rejections and arm level, the transforms within 1e-9 m and rad (measured: 2e-12), with
+    fewer evaluations (33 against 43)."""
+    import armcal.solver.refine as refine
+
+    problem, _ = synthetic_scene(31, n_poses=20, kinematic_error_mm=1.5, focal_error=0.01,
+                                 n_outlier_frames=1)
+    options = SolveOptions(estimate_robot_sigma=True)
+    loose = solve(problem, options)
+    monkeypatch.setattr(refine, "STAGE_TOL", refine.FINAL_TOL)
+    tight = solve(problem, options)
+    assert refine.STAGE_TOL == refine.FINAL_TOL and loose.nfev < tight.nfev
+    assert [r.frame_id for r in loose.rejected_frames] == [r.frame_id for r in
+                                                            tight.rejected_frames]
+    assert loose.rejected_frames and loose.used_frames == tight.used_frames
+    X_a, X_b = loose.hand_eye.T_mount_camera, tight.hand_eye.T_mount_camera
+    assert np.abs(X_a[:3, 3] - X_b[:3, 3]).max() < 1e-9
+    assert rotation_angle_between(X_a, X_b) < 1e-9
+    assert loose.robot_sigma_translation_m == pytest.approx(tight.robot_sigma_translation_m,
+                                                            rel=1e-6)
