@@ -18,6 +18,10 @@ them. Tables:
    memory of each process.
 5. ``armcal --help`` wall time.
 
+Every measured process, armcal's and the baseline's alike, runs with ``OPENBLAS_NUM_THREADS=1``:
+the environment armcal's commands give themselves (:mod:`armcal.capture.cli`); the baseline's
+times are the same without it (0.34 s either way, measured).
+
 Run: ``python bench/bench_speed.py [--repeats 3] [--skip-400]``. Wall times on a shared 2-core
 machine move with the load (printed); ratios from one run matter more than seconds.
 """
@@ -250,6 +254,7 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--skip-400", action="store_true")
     args = ap.parse_args()
+    os.environ["OPENBLAS_NUM_THREADS"] = "1"     # for every process started from here
     work = Path(tempfile.mkdtemp(prefix="armcal-speed-"))
     print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores; work in {work}\n")
     folder25 = work / "f25"

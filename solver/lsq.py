@@ -131,6 +131,7 @@ class _Reduced:
         self.bd_indices = (6 * self.row_frame[:, None] + np.arange(6)).ravel()
         self.key = None
         self.lin = None          # (g, delta', S) of the last Jacobian, to predict delta'(g)
+        self.at_inner = None     # (D_global, D_delta) at the last inner solution
 
     def _inner(self, g: np.ndarray) -> None:
         key = g.tobytes()
@@ -155,10 +156,13 @@ class _Reduced:
             theta[self.didx] -= step.ravel()
             if np.max(np.abs(step)) < 1e-3:
                 # Gauss-Newton on a nearly linear inner problem: after a step this small the
-                # remaining error is ~1e-6 sigma; the residuals are refreshed at the new delta'.
-                r = evaluate(self.L, theta)
+                # remaining error is ~1e-6 sigma
                 break
+        # the residuals at the final delta', with the Jacobian: the optimizer asks for it at
+        # every point it accepts (nearly all), and it costs less here than in a second pass
+        r, Dg, Dd = evaluate(self.L, theta, jacobian=True)
         self.key, self.theta, self.r, self.blocks = key, theta, r, None
+        self.at_inner = (Dg, Dd)
 
     def _frame_sum(self, A: np.ndarray, B: np.ndarray) -> np.ndarray:
         """(F, 6, m): per frame, the sum over its corner rows of ``A[r]^T B[r]`` for (2P, 6)
@@ -176,8 +180,8 @@ class _Reduced:
     def _blocks(self):
         """Jacobian blocks and inner normal matrices at the current inner solution."""
         if self.blocks is None:
-            r, Dg, Dd = evaluate(self.L, self.theta, jacobian=True)
-            w = robust_weights(r[:2 * self.L.n_points], self.loss, self.c)
+            Dg, Dd = self.at_inner
+            w = robust_weights(self.r[:2 * self.L.n_points], self.loss, self.c)
             WDd = w[:, None] * Dd
             wp = self.prior_weights(self.theta[self.didx].reshape(-1, 6))
             H = self._frame_sum(WDd, Dd) + wp[:, :, None] * np.eye(6)
