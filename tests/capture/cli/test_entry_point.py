@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
+
+import pytest
 
 
 def _armcal(*args: str) -> subprocess.CompletedProcess:
@@ -43,3 +46,24 @@ def test_validate_verdict_is_the_first_line_of_piped_output(rendered_session, he
     result = _armcal("validate", str(calibration), str(held_out_session))
     assert result.returncode == 0, result.stdout + result.stderr
     assert result.stdout.splitlines()[0].startswith("PASS ")
+
+
+BLAS_PROBE = ("import os, sys; import armcal.capture.cli.app; import numpy, scipy.linalg, cv2; "
+              "numpy.ones((300, 300)) @ numpy.ones((300, 300)); "
+              "print(os.environ['OPENBLAS_NUM_THREADS'], len(os.listdir('/proc/self/task')))")
+
+
+def test_commands_run_blas_on_one_thread_unless_the_user_says_otherwise():
+    """The CLI sets OPENBLAS_NUM_THREADS=1 before numpy, scipy and OpenCV load their OpenBLAS
+    copies: no BLAS thread pool starts (each spun a thread after every call); a value the user
+    set is kept (then the pools start: more threads than the process's one)."""
+    if not os.path.isdir("/proc/self/task"):
+        pytest.skip("counts threads through /proc (Linux)")
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    ours = subprocess.run([sys.executable, "-c", BLAS_PROBE], capture_output=True, text=True,
+                          env=env, timeout=120, check=True)
+    assert ours.stdout.split() == ["1", "1"]
+    theirs = subprocess.run([sys.executable, "-c", BLAS_PROBE], capture_output=True, text=True,
+                            env={**env, "OPENBLAS_NUM_THREADS": "2"}, timeout=120, check=True)
+    value, threads = theirs.stdout.split()
+    assert value == "2" and int(threads) > 1
