@@ -28,12 +28,13 @@ from armcal.capture.store.images import decode_image
 from armcal.capture.store.limits import IMAGE_BYTES, check_file_size
 from armcal.capture.store.pose_files import PoseEntry, read_poses
 from armcal.capture.store.session import (
+    CACHE_DIR,
     INCOMPLETE_MARKER,
     SessionHeader,
     SessionWriter,
     image_sha256,
 )
-from armcal.capture.store.verify import resolve_inside
+from armcal.capture.store.verify import remember_written, resolve_inside
 from armcal.core.errors import InputError
 from armcal.core.frames import Setup
 from armcal.core.workers import init_quiet_worker
@@ -308,6 +309,9 @@ def import_session(images_dir: Path, poses_path: Path, board: BoardSpec, out: Pa
         if out.exists():
             out.rmdir()
         (staging / "session").rename(out)
+        # the frames were written from bytes hashed on the way: the first load only stats them
+        remember_written(out / CACHE_DIR, [(f.image, out / f.image, f.image_sha256)
+                                           for f in writer.frames])
     except OSError as exc:  # name the session being imported, not the hidden staging folder
         name = str(exc.filename or "").replace(str(staging / "session"), str(out))
         raise type(exc)(exc.errno, exc.strerror or str(exc), name or str(out)) from None

@@ -10,6 +10,9 @@
 
 Since a frame is only loaded after its bytes matched its checksum, a detection cached under that
 checksum can never be served for bytes that changed.
+
+A writer that has just written a frame from bytes whose sha256 it computed records the file
+version as verified without reading it back (:func:`remember_written`; ``armcal import``).
 """
 
 from __future__ import annotations
@@ -109,3 +112,19 @@ def verify_frame_files(session_path: Path, located: list[tuple[FrameRecord, Path
             write_text_atomic(cache_path, json.dumps(cache, sort_keys=True), durable=False)
         except OSError:
             pass  # a read-only session: verified again next time
+
+
+def remember_written(cache_dir: Path, written: list[tuple[str, Path, str]]) -> None:
+    """Record files this process has just written from bytes of known sha256 as verified:
+    ``written`` is (image path relative to the session, file, sha256 of the bytes written).
+    The entry holds the file's stat as now, so any later change to the file is hashed again;
+    a cache that cannot be written only costs the hashing at the next load."""
+    cache_path = cache_dir / CACHE_FILE
+    cache = _load_cache(cache_path)
+    try:
+        for relative, path, digest in written:
+            cache[relative] = [*_stat_key(os.stat(path)), digest]
+        cache_dir.mkdir(parents=True, exist_ok=True)
+        write_text_atomic(cache_path, json.dumps(cache, sort_keys=True), durable=False)
+    except OSError:
+        pass

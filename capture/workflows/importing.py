@@ -36,7 +36,5 @@ def import_images(images_dir: Path, poses: Path, board_file: Path, out: Path, *,
                                  inspect=partial(detect_pixels, board=board, settings=settings),
                                  workers=workers or default_workers())
     # the detections of the one decode, in the session's cache: solve and detect reuse them
-    # (the frames were hashed as they were written: not read back to verify them again)
-    cache_detections(load_session(summary.session_path, verify_images=False),
-                     summary.inspections, settings, ui.warn)
+    cache_detections(load_session(summary.session_path), summary.inspections, settings, ui.warn)
     return summary

@@ -200,3 +200,25 @@ def test_unreadable_image_is_named(cell):
 def test_mat_without_pose_array(cell):
     scipy.io.savemat(cell / "poses.mat", {"something": np.zeros((3, 3))})
     _assert_bad(_run(cell, cell / "poses.mat"), "poses.mat", "expected exactly one 4x4xN array")
+
+
+def test_imported_frames_are_verified_from_the_import_s_own_hashes(cell, monkeypatch):
+    """The import records each frame file it wrote as verified (the sha256 of the bytes it
+    wrote, the file's stat): the first load hashes nothing again, and a frame changed after the
+    import is still hashed and refused."""
+    import armcal.capture.store.verify as verify
+    from armcal.core.errors import InputError
+
+    assert _run(cell, _csv(cell)).exit_code == 0
+    hashed = []
+    real = verify.file_sha256
+    monkeypatch.setattr(verify, "file_sha256", lambda path: hashed.append(path) or real(path))
+    session = load_session(cell / "out")
+    assert hashed == [] and len(session.frames) == N
+    changed = cell / "out" / session.frames[2].image
+    data = bytearray(changed.read_bytes())
+    data[-20] ^= 0xFF                                        # inside the PNG's last chunks
+    changed.write_bytes(bytes(data))
+    with pytest.raises(InputError, match=f"frame {session.frames[2].id} does not match"):
+        load_session(cell / "out")
+    assert [Path(p).resolve() for p in hashed] == [changed.resolve()]
