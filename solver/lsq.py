@@ -1,13 +1,15 @@
-"""Least-squares engines on a :class:`~solver.residuals.Layout`, all via scipy ``least_squares``.
+"""Least-squares engines on a :class:`~solver.residuals.Layout` (Levenberg-Marquardt,
+:mod:`armcal.solver.lm`; scipy's ``least_squares`` when that does not converge).
 
 - :func:`fit` minimises ``sum(loss(corner residuals)) + |delta'|^2`` over the free global
   parameters (13 [+ intrinsics]). With per-frame robot pose corrections, they are eliminated per
   frame inside the residual function (variable projection, the Schur complement of bundle
   adjustment): for the current global parameters every frame's six corrections are solved by a
   few vectorised (all frames at once) Gauss-Newton / IRLS steps, and the Jacobian handed to
-  scipy is the projected one ``J_g - J_d H_d^-1 J_d^T W J_g``. The minimiser is the minimiser of
-  the full problem (the gradient is exact at the inner optimum); scipy then only factors a
-  (rows x 13) matrix per iteration, where the full 13 + 6F problem costs ~50 ms per SVD.
+  the optimiser is the projected one ``J_g - J_d H_d^-1 J_d^T W J_g``. The minimiser is the
+  minimiser of the full problem (the gradient is exact at the inner optimum); the optimiser
+  then works on a (rows x 13) matrix per iteration, where the full 13 + 6F problem cost ~50 ms
+  per factorisation.
 - :func:`fit_trimmed` minimises the method's trimmed RMS (best ``1 - trim`` share of corners) by
   concentration steps: select the best corners, least-squares fit them, repeat until the
   selection is stable; every step lowers the trimmed cost, and at the end the selection is the
@@ -20,9 +22,9 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.optimize import least_squares
 
 from armcal.solver.blas_threads import single_threaded
+from armcal.solver.lm import levenberg_marquardt
 from armcal.solver.residuals import N_GLOBAL, Layout, corner_errors_px, evaluate
 from armcal.solver.robot_error import delta_covariance_diagonal
 from armcal.solver.segments import frame_gram, row_slots
@@ -34,8 +36,8 @@ class Fit:
 
     Attributes:
         theta: full parameter vector at the solution (layout of :mod:`solver.residuals`).
-        converged: scipy reported convergence (status > 0).
-        message: scipy's message.
+        converged: the optimiser reported convergence (status > 0).
+        message: the optimiser's message.
         nfev, iterations: function and Jacobian evaluations of the outer solve.
         initial_cost, final_cost: ``0.5 * sum(rho(r^2))`` at the start and the end.
         jacobian: (n_residuals, n_free) Jacobian of the reduced problem at the solution, rows
@@ -266,8 +268,8 @@ def fit(layout: Layout, theta0: np.ndarray, gidx: np.ndarray, loss: str | None =
     has them). ``loss`` applies to corner rows (and, with ``robust_prior``, to the pose prior
     rows too), ``loss_scale`` in sigma units; ``rows``
     restricts a layout without corrections to a subset of residual rows. ``jacobian=False``
-    skips the final Jacobian (the fit's ``jacobian`` is then None). ``tol`` is scipy's
-    ``ftol`` and ``xtol`` (``gtol`` is 100 x ``tol``)."""
+    skips the final Jacobian (the fit's ``jacobian`` is then None). ``tol`` is the optimiser's
+    ``ftol`` and ``xtol`` (``gtol`` is 100 x ``tol``; :mod:`armcal.solver.lm`)."""
     if layout.corrections:
         model = _Reduced(layout, theta0, gidx, loss, loss_scale, robust_prior)
     else:
@@ -279,9 +281,16 @@ def fit(layout: Layout, theta0: np.ndarray, gidx: np.ndarray, loss: str | None =
     kw = {} if loss in (None, "linear") else {"loss": _scipy_loss(n_robust, loss, loss_scale)}
     with single_threaded():
         r0 = model.fun(theta0[gidx])
-        res = least_squares(model.fun, theta0[gidx], jac=model.jac, method="trf",
-                            tr_solver="exact", x_scale="jac", ftol=tol, xtol=tol, gtol=100 * tol,
-                            max_nfev=max_nfev, **kw)
+        res = levenberg_marquardt(model.fun, model.jac, theta0[gidx], kw.get("loss"), ftol=tol,
+                                  xtol=tol, gtol=100 * tol, max_nfev=max_nfev)
+        if res.status == 0:
+            # not converged in max_nfev evaluations: scipy's trust-region method from there
+            # (never seen on the benches; kept for problems harder than they are)
+            from scipy.optimize import least_squares
+
+            res = least_squares(model.fun, res.x, jac=model.jac, method="trf",
+                                tr_solver="exact", x_scale="jac", ftol=tol, xtol=tol,
+                                gtol=100 * tol, max_nfev=max_nfev, **kw)
     g = res.x
     r = model.fun(g)
     J = model.jac(g) if jacobian else None
