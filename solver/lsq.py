@@ -21,13 +21,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
 
 from armcal.solver.blas_threads import single_threaded
 from armcal.solver.lm import levenberg_marquardt
 from armcal.solver.residuals import N_GLOBAL, Layout, corner_errors_px, evaluate
 from armcal.solver.robot_error import delta_covariance_diagonal
-from armcal.solver.segments import frame_gram, row_slots
+from armcal.solver.segments import blocks, frame_gram, row_slots, unblock
 
 
 @dataclass(frozen=True)
@@ -130,7 +129,6 @@ class _Reduced:
         F = layout.n_frames
         self.row_frame = np.repeat(layout.frame_index, 2)
         self.row_slots = row_slots(self.row_frame, F)
-        self.bd_indices = (6 * self.row_frame[:, None] + np.arange(6)).ravel()
         self.key = None
         self.lin = None          # (g, delta', S) of the last Jacobian, to predict delta'(g)
         self.at_inner = None     # (D_global, D_delta) at the last inner solution
@@ -187,12 +185,16 @@ class _Reduced:
             WDd = w[:, None] * Dd
             wp = self.prior_weights(self.theta[self.didx].reshape(-1, 6))
             H = self._frame_sum(WDd, Dd) + wp[:, :, None] * np.eye(6)
-            # Dd as a block-diagonal (2P, 6F) sparse matrix: per-frame products in one call.
-            n = 2 * self.L.n_points
-            D_sp = sp.csr_matrix((Dd.ravel(), self.bd_indices, np.arange(n + 1) * 6),
-                                 shape=(n, 6 * self.L.n_frames))
-            self.blocks = (Dg, D_sp, w, H)
+            self.blocks = (Dg, Dd, w, H)
         return self.blocks
+
+    def _times_frame(self, Dd: np.ndarray, S: np.ndarray) -> np.ndarray:
+        """(2P, n): every corner row of ``Dd`` (2P, 6) times its frame's (6, n) block of ``S``
+        (F, 6, n), as one batched product of per-frame row blocks."""
+        longest, slots = self.row_slots
+        F = self.L.n_frames
+        out = blocks(Dd, F, longest, slots) @ S                      # (F, longest, n)
+        return unblock(out, slots)
 
     def fun(self, g: np.ndarray) -> np.ndarray:
         self._inner(g)
@@ -202,21 +204,19 @@ class _Reduced:
         """(F, 6) posterior variances of every ``delta'`` given the Schur complement ``S``
         (n_free, n_free) of the free global parameters at ``g``."""
         self._inner(g)
-        Dg, D_sp, w, H = self._blocks()
-        Dg = Dg[:, self.gidx]
-        B = (D_sp.T @ (w[:, None] * Dg)).reshape(self.L.n_frames, 6, Dg.shape[1])
+        Dg, Dd, w, H = self._blocks()
+        B = self._frame_sum(Dd, w[:, None] * Dg[:, self.gidx])
         return delta_covariance_diagonal(H, B, S)
 
     def jac(self, g: np.ndarray, full: bool = False) -> np.ndarray:
         """Projected Jacobian (n_residuals, n_free); all global columns when ``full``."""
         self._inner(g)
         cols = slice(None) if full else self.gidx
-        Dg, D_sp, w, H = self._blocks()
+        Dg, Dd, w, H = self._blocks()
         Dg = Dg[:, cols]
-        F, n = self.L.n_frames, Dg.shape[1]
-        B = (D_sp.T @ (w[:, None] * Dg)).reshape(F, 6, n)
+        B = self._frame_sum(Dd, w[:, None] * Dg)                     # (F, 6, n)
         S = -solve_blocks(H, B)                                      # d delta' / d g (F, 6, n)
-        Jc = Dg + D_sp @ S.reshape(-1, n)
+        Jc = Dg + self._times_frame(Dd, S)
         if not full:
             self.lin = (g.copy(), self.theta[self.didx].copy(), S.reshape(-1, S.shape[2]))
         gcols = self.gidx if not full else np.arange(Dg.shape[1])
