@@ -15,6 +15,7 @@ import os
 import re
 import shutil
 import tempfile
+import time
 from collections import deque
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
@@ -208,13 +209,25 @@ def _alive(pid: int) -> bool:
     return True
 
 
+#: A staging folder without its process marker is left alone this long (s): an import that has
+#: just created it starts its workers before it writes the marker.
+FRESH_STAGING_S = 60.0
+
+
+def _young(staging: Path) -> bool:
+    try:
+        return time.time() - staging.stat().st_mtime < FRESH_STAGING_S
+    except OSError:
+        return False
+
+
 def remove_stale_staging(out: Path, warnings: list[str]) -> None:
     """Delete what an import into ``out`` that was killed (SIGKILL, power loss) left beside it:
     hidden ``.OUT.importing-*`` folders whose process is gone."""
     for staging in out.parent.glob(f".{out.name}.importing-*"):
         pid = _staging_pid(staging)
         complete = (staging / "session" / "session.yaml").is_file() and pid is None
-        if (pid is not None and _alive(pid)) or complete:
+        if (pid is not None and _alive(pid)) or complete or (pid is None and _young(staging)):
             continue
         shutil.rmtree(staging, ignore_errors=True)
         warnings.append(f"removed {staging}, left by an import that was interrupted")
@@ -248,12 +261,15 @@ def _add_frame(writer: SessionWriter, image_path: Path, entry: PoseEntry, data: 
 def import_session(images_dir: Path, poses_path: Path, board: BoardSpec, out: Path, *,
                    setup: str = "eye-to-hand", intrinsics: Intrinsics | None = None,
                    progress=None, quaternion_order: str | None = None,
-                   inspect: Inspect | None = None, workers: int = 1) -> ImportSummary:
+                   inspect: Inspect | None = None, workers: int = 1,
+                   before_commit: Callable | None = None) -> ImportSummary:
     """Build a session at ``out`` from images and poses; nothing is left at ``out`` on error.
 
     Every image is decoded once, in ``workers`` processes; ``inspect`` (when given) is called
     on its pixels there and what it returns comes back in the summary's ``inspections`` (the
     import workflow detects the board this way, while the frame is decoded).
+    ``before_commit(session, inspections)``, when given, is called on the complete session
+    while it is still in its staging folder (what it writes there is renamed with it).
     ``progress``, when given, is called as ``progress(done, total)`` after each frame. The
     session is built in a hidden staging folder marked incomplete (refused by every command
     until the import finishes); leftovers of killed imports into ``out`` are removed.
@@ -270,19 +286,21 @@ def import_session(images_dir: Path, poses_path: Path, board: BoardSpec, out: Pa
     remove_stale_staging(out, warnings)
     staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.importing-", dir=out.parent))
     try:
-        header = SessionHeader(setup=setup, board=board, source="import",
-                               extra={"imported_from": {"images": str(Path(images_dir).resolve()),
-                                                        "poses": str(poses_path.resolve())}})
-        writer = SessionWriter.create(staging / "session", header, intrinsics, incomplete=True)
-        size = None
-        contents: dict[str, tuple[str, PoseEntry]] = {}
-        inspections: list[tuple[str, dict]] = []
         # with ``inspect`` every frame goes through the workers, and the board-size probe
-        # (which decodes the first frames here) runs only when the first frame shows no board
+        # (which decodes the first frames here) runs only when the first frame shows no board;
+        # the workers start first, and decode while the session folder is set up
         first_here = inspect is None and bool(pairs)
         loader = _FrameLoader([(path, entry.where, inspect)
                                for path, entry in pairs[1 if first_here else 0:]], workers)
         try:
+            header = SessionHeader(setup=setup, board=board, source="import", extra={
+                "imported_from": {"images": str(Path(images_dir).resolve()),
+                                  "poses": str(poses_path.resolve())}})
+            writer = SessionWriter.create(staging / "session", header, intrinsics,
+                                          incomplete=True)
+            size = None
+            contents: dict[str, tuple[str, PoseEntry]] = {}
+            inspections: list[tuple[str, dict]] = []
             loaded = iter(loader)
             if first_here:
                 data, first_size, pixels = _read_image_bytes(pairs[0][0], pairs[0][1].where)
@@ -305,6 +323,8 @@ def import_session(images_dir: Path, poses_path: Path, board: BoardSpec, out: Pa
         finally:
             loader.close()
         writer.mark("close", "imported")
+        if before_commit is not None:
+            before_commit(writer.session, inspections)
         writer.complete()
         if out.exists():
             out.rmdir()

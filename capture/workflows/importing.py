@@ -21,7 +21,6 @@ def import_images(images_dir: Path, poses: Path, board_file: Path, out: Path, *,
     """``armcal import``: a new session at ``out`` from images and a pose file
     (``quaternion_order``: ``"xyzw"`` or ``"wxyz"`` for a quaternion text file without a
     header line; None: x y z qx qy qz qw)."""
-    from armcal.capture.store.session import load_session
     from armcal.capture.workflows.detection import cache_detections, detect_pixels
     from armcal.solver.detection.types import DetectorSettings
 
@@ -30,11 +29,13 @@ def import_images(images_dir: Path, poses: Path, board_file: Path, out: Path, *,
     intrinsics = load_intrinsics(intrinsics_file) if intrinsics_file is not None else None
     settings = DetectorSettings()
     with ui.progress("importing and detecting") as update:
-        summary = import_session(images_dir, poses, board, out,
-                                 setup=Setup.parse(setup, "--setup"), intrinsics=intrinsics,
-                                 progress=update, quaternion_order=quaternion_order,
-                                 inspect=partial(detect_pixels, board=board, settings=settings),
-                                 workers=workers or default_workers())
-    # the detections of the one decode, in the session's cache: solve and detect reuse them
-    cache_detections(load_session(summary.session_path), summary.inspections, settings, ui.warn)
+        # the detections of the one decode, in the session's cache (written before the session
+        # is renamed into place): solve and detect reuse them
+        summary = import_session(
+            images_dir, poses, board, out, setup=Setup.parse(setup, "--setup"),
+            intrinsics=intrinsics, progress=update, quaternion_order=quaternion_order,
+            inspect=partial(detect_pixels, board=board, settings=settings),
+            workers=workers or default_workers(),
+            before_commit=lambda session, found: cache_detections(session, found, settings,
+                                                                  ui.warn))
     return summary

@@ -222,3 +222,25 @@ def test_imported_frames_are_verified_from_the_import_s_own_hashes(cell, monkeyp
     with pytest.raises(InputError, match=f"frame {session.frames[2].id} does not match"):
         load_session(cell / "out")
     assert [Path(p).resolve() for p in hashed] == [changed.resolve()]
+
+
+def test_a_staging_folder_being_set_up_is_not_taken_for_a_dead_import(tmp_path):
+    """An import starts its workers before it writes its process marker: a marker-less staging
+    folder younger than FRESH_STAGING_S belongs to an import starting now and is kept; an old
+    one (an import killed before it wrote the marker) is removed with a warning."""
+    import os
+    import time
+
+    from armcal.capture.store.importer import FRESH_STAGING_S, remove_stale_staging
+
+    out = tmp_path / "s"
+    fresh = tmp_path / ".s.importing-fresh"
+    old = tmp_path / ".s.importing-old"
+    for folder in (fresh, old):
+        (folder / "session").mkdir(parents=True)
+    past = time.time() - FRESH_STAGING_S - 5
+    os.utime(old, (past, past))
+    warnings: list[str] = []
+    remove_stale_staging(out, warnings)
+    assert fresh.is_dir() and not old.exists()
+    assert warnings == [f"removed {old}, left by an import that was interrupted"]
