@@ -83,19 +83,25 @@ def cross_validate(problem: CalibrationProblem, result: CalibrationResult, folds
         raise ArmcalError(f"cross-validation needs at least 2 folds and frames, got {k}")
     order = np.random.default_rng(seed).permutation(len(used))
     assignment = {used[j]: int(n % k) for n, j in enumerate(order)}
-    stepped = None
+    stepped = degenerate = None
     if method == "one-step":
         from armcal.solver.bootstrap_linear import one_step_models
+        from armcal.solver.observability import degenerate_subsets
 
         stepped = one_step_models(problem, result, [
             [p for p, i in enumerate(used) if assignment[i] != fold] for fold in range(k)])
+        # check_problem's tests on every fold at once; it runs (for its message) only on the
+        # folds they refuse
+        degenerate = degenerate_subsets(problem, [[i for i in used if assignment[i] != fold]
+                                                  for fold in range(k)])
     per_fold, per_frame, failed, sq_px, sq_mm = [], {}, [], [], []
     for fold in range(k):
         test = [i for i in used if assignment[i] == fold]
         train = [i for i in used if assignment[i] != fold]
         try:
             if stepped is not None:
-                _check_fold(problem, train)
+                if degenerate[fold]:
+                    _check_fold(problem, train)
                 model = stepped[fold]
             else:
                 sub = problem.subset(train)

@@ -15,6 +15,7 @@ widens its uncertainty); parameters with a large inflation are reported as weakl
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -76,6 +77,16 @@ def rotation_spread(ang: np.ndarray, axes: np.ndarray, min_rotation_deg: float =
     return max_deg, float(dev.max()), u
 
 
+@lru_cache(maxsize=64)
+def _upper_pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """``np.triu_indices(n, k=1)``, read-only and kept (the bootstrap asks for the same few
+    sizes a hundred times; each call costs ~30 us)."""
+    out = np.triu_indices(n, k=1)
+    for a in out:
+        a.flags.writeable = False
+    return out
+
+
 def degenerate_subsets(problem: CalibrationProblem, frame_sets, min_frames: int = 3,
                        min_rotation_deg: float = 5.0, parallel_tol_deg: float = 3.0
                        ) -> np.ndarray:
@@ -97,7 +108,7 @@ def degenerate_subsets(problem: CalibrationProblem, frame_sets, min_frames: int 
         k = np.array(sorted({at[int(i)] for i in frames if int(i) in at}), int)
         if k.size < min_frames:
             continue
-        sel = pair[np.ix_(k, k)][np.triu_indices(k.size, k=1)]
+        sel = pair[np.ix_(k, k)][_upper_pairs(k.size)]
         max_deg, spread, _ = rotation_spread(ang[sel], axes[sel], min_rotation_deg)
         bad[b] = max_deg < min_rotation_deg or spread < parallel_tol_deg
     return bad
