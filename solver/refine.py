@@ -50,8 +50,8 @@ from armcal.solver.robot_error import estimate_robot_sigma
 MIN_CORNERS = 6
 REJECTION_ROUNDS = 4     # rounds that may reject frames / corners (each then re-solved)
 SIGMA_ROUNDS = 6         # robot sigma re-estimation rounds per stage
-#: Convergence tolerance (scipy's ftol and xtol) of the fits before the last stage: they only
-#: choose the arm's level and the outliers, both judged on scales of percent and sigma, and the
+#: Convergence tolerance (the optimiser's ftol and xtol) of the fits before the last stage: they
+#: only choose the arm's level and the outliers, both judged on scales of percent and sigma; the
 #: last stage starts from them and converges to FINAL_TOL.
 STAGE_TOL = 1e-6
 FINAL_TOL = 1e-10

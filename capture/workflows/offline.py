@@ -153,7 +153,7 @@ def solve_session(session_dir: Path, request: SolveRequest | None = None,
     """Detect (cached), solve, bootstrap, cross-validate: the record ``armcal solve`` writes.
 
     BLAS runs on one thread throughout: every matrix here is small or tall and thin, and the
-    OpenBLAS that OpenCV bundles, left multi-threaded, made the closed-form start 2.5x slower
+    OpenBLAS that OpenCV bundles, left multi-threaded, made the closed-form start 3.5x slower
     (its threads are woken for each small product; bench/bench_speed.py)."""
     from armcal.solver.blas_threads import single_threaded
 
