@@ -107,11 +107,18 @@ def verify_frame_files(session_path: Path, located: list[tuple[FrameRecord, Path
         cache[frame.image] = key
         changed = True
     if changed:
-        try:
-            cache_dir.mkdir(parents=True, exist_ok=True)
-            write_text_atomic(cache_path, json.dumps(cache, sort_keys=True), durable=False)
-        except OSError:
-            pass  # a read-only session: verified again next time
+        _save_cache(cache_dir, cache)
+
+
+def _save_cache(cache_dir: Path, cache: dict) -> None:
+    """Write the verified-files cache (not fsynced: a lost entry only costs a hash); a
+    read-only session keeps none and is verified again next time."""
+    try:
+        cache_dir.mkdir(parents=True, exist_ok=True)
+        write_text_atomic(cache_dir / CACHE_FILE, json.dumps(cache, sort_keys=True),
+                          durable=False)
+    except OSError:
+        pass
 
 
 def remember_written(cache_dir: Path, written: list[tuple[str, Path, str]]) -> None:
@@ -119,12 +126,10 @@ def remember_written(cache_dir: Path, written: list[tuple[str, Path, str]]) -> N
     ``written`` is (image path relative to the session, file, sha256 of the bytes written).
     The entry holds the file's stat as now, so any later change to the file is hashed again;
     a cache that cannot be written only costs the hashing at the next load."""
-    cache_path = cache_dir / CACHE_FILE
-    cache = _load_cache(cache_path)
+    cache = _load_cache(cache_dir / CACHE_FILE)
     try:
         for relative, path, digest in written:
             cache[relative] = [*_stat_key(os.stat(path)), digest]
-        cache_dir.mkdir(parents=True, exist_ok=True)
-        write_text_atomic(cache_path, json.dumps(cache, sort_keys=True), durable=False)
     except OSError:
-        pass
+        return                    # a file gone already: the next load hashes (and reports) it
+    _save_cache(cache_dir, cache)
