@@ -68,11 +68,10 @@ from armcal.core.config import (
 )
 from armcal.core.errors import InputError
 from armcal.core.frames import Setup
-from armcal.drivers.protocols import MotionLimits, TcpPose
+from armcal.drivers.settings import MotionLimits, SettleSettings, SetupName, TcpPose
 from armcal.drivers.sim.settings import (
     ARM_SECTION_KEYS,
     TRUTH_SECTION_KEYS,
-    SetupName,
     SimArmSettings,
     SimCameraSettings,
     SimCellTruth,
@@ -96,15 +95,6 @@ CAMERA_DRIVERS = ("sim", "v4l2")
 UR_SECTION_KEYS = tuple(sorted(set(URSettings.model_fields) - set(UR_FROM_CELL_CONFIG)))
 
 _Positive = Annotated[float, Field(gt=0)]
-
-
-class SettleSettings(ConfigModel):
-    """When the arm counts as settled: TCP speed below ``speed_tol`` (m/s) for ``dwell_s``
-    seconds, within ``timeout_s`` seconds."""
-
-    dwell_s: _Positive = 0.3
-    speed_tol: _Positive = 1e-3
-    timeout_s: _Positive = 5.0
 
 
 class RecoverySettings(ConfigModel):

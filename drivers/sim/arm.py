@@ -41,11 +41,12 @@ from scipy.spatial.transform import Rotation
 
 from armcal.core.errors import DeviceError, LinkLostError, ProtectiveStopError, SafetyError
 from armcal.core.transforms import T_from_ur_pose, check_rigid, invert_T, make_T
-from armcal.drivers.protocols import ArmSample, ArmState, MotionLimits, MoveKind
+from armcal.drivers.protocols import ArmSample, ArmState, MoveKind
+from armcal.drivers.safety import HardLimits, check_motion, check_state, check_target
+from armcal.drivers.settings import MotionLimits
 from armcal.drivers.sim.kinematic_error import KinematicErrorField
 from armcal.drivers.sim.motion import Segment, path_length, trapezoid
 from armcal.drivers.sim.settings import SimArmSettings
-from armcal.drivers.ur.safety import check_motion, check_state, check_target
 
 #: Stops decelerate at this multiple of the commanded acceleration.
 BRAKE_FACTOR = 3.0
@@ -55,6 +56,13 @@ PATH_CHECKS = 64
 TICK_S = 0.004
 #: Segments of true-pose history kept (older ones are forgotten).
 HISTORY = 10000
+#: The simulated arm is a UR behind ur_rtde: it refuses the speeds and accelerations ur_rtde
+#: refuses (m/s, m/s^2, rad/s, rad/s^2). They are drivers.ur.settings.UR_RTDE_HARD_LIMITS'
+#: values (tests/drivers/test_sim_arm.py checks it) without the sim importing the UR driver.
+SIM_HARD_LIMITS = HardLimits(max_speed=3.0, max_acceleration=150.0, max_joint_speed=3.14,
+                             max_joint_acceleration=40.0)
+
+
 def _fmt(v) -> str:
     return "[" + ", ".join(f"{x:.4g}" for x in np.asarray(v).reshape(-1)) + "]"
 
@@ -233,7 +241,7 @@ class SimArm:
         return None
 
     def _refuse_unless_ready(self) -> None:
-        """The real adapter's state checks (drivers.ur_safety), plus freedrive and busy."""
+        """The state checks every arm applies (:mod:`drivers.safety`), plus freedrive and busy."""
         check_state(self.state())
         if self._freedrive:
             raise SafetyError("refused move: the arm is in freedrive")
@@ -248,7 +256,7 @@ class SimArm:
         with self._lock:
             self._require_link()
             self._refuse_unless_ready()
-            check_motion(speed, acceleration, kind, self.limits)
+            check_motion(speed, acceleration, kind, self.limits, SIM_HARD_LIMITS)
             check_target(T_base_tcp, self.limits)
             T_to = np.array(T_base_tcp, dtype=float)
             if not (math.isfinite(deadline_s) and deadline_s > 0):
@@ -276,6 +284,7 @@ class SimArm:
             with self._lock:
                 self._apply_faults(now)
                 seg = self._segments[-1]
+                error = None
                 if not self._link_up:
                     waited = now - max(self._link_lost_at, t_call)
                     if waited >= self.settings.link_timeout_s or now - t_call >= deadline_s:
@@ -293,8 +302,6 @@ class SimArm:
                     self._brake(now)
                     error = LinkLostError(f"sim arm: the move did not finish within its deadline "
                                           f"of {deadline_s:g} s; the arm was stopped")
-                else:
-                    error = None
                 if error is not None:
                     t_halt = self._segments[-1].t_end
                     break

@@ -46,7 +46,7 @@ from pydantic import (
 
 from armcal.core.config import ConfigModel, parse, where_of
 from armcal.core.frames import Setup
-from armcal.drivers.protocols import MotionLimits, TcpPose
+from armcal.drivers.settings import MotionLimits, TcpPose
 from armcal.drivers.sim.arm import SimArm
 from armcal.drivers.sim.camera import SimCamera
 from armcal.drivers.sim.settings import (

@@ -39,9 +39,9 @@ from armcal.core.config import (
     where_of,
 )
 from armcal.core.errors import InputError
-from armcal.core.frames import SETUP_NAMES, Setup
+from armcal.core.frames import Setup
 from armcal.core.transforms import T_from_rotvec, check_rigid
-from armcal.drivers.protocols import MotionLimits, TcpPose, tcp_pose_from_ur
+from armcal.drivers.settings import MotionLimits, SetupName, TcpPose, tcp_pose_from_ur
 from armcal.solver.board import BoardSpec
 from armcal.solver.camera_model import Intrinsics
 from armcal.solver.handeye import HandEye
@@ -220,14 +220,6 @@ def _transform(value: Any) -> np.ndarray:
     return _rigid(T)
 
 
-def _setup(value: Any) -> Setup:
-    if isinstance(value, Setup):
-        return value
-    if isinstance(value, str) and value in SETUP_NAMES:
-        return Setup(value)
-    raise BadValue("one of " + ", ".join(SETUP_NAMES))
-
-
 def _true_intrinsics(value: Any, info: ValidationInfo) -> Any:
     if isinstance(value, Intrinsics):
         return value
@@ -235,7 +227,6 @@ def _true_intrinsics(value: Any, info: ValidationInfo) -> Any:
 
 
 Transform = Annotated[np.ndarray, BeforeValidator(_transform), Expect(_TRANSFORM_WORDS)]
-SetupName = Annotated[Setup, BeforeValidator(_setup)]
 
 
 class SimCellTruth(ConfigModel):

@@ -5,8 +5,9 @@ active TCP in the robot base frame as the controller reports it (``getActualTCPP
 includes the TCP offset); UR poses ``[x, y, z, rx, ry, rz]`` are converted only here. Speeds are
 m/s (linear moves) or rad/s (joint moves); times are ``time.monotonic()`` seconds.
 
-Every move is checked before anything is sent (:mod:`armcal.drivers.ur.safety`, then the
-controller's ``isPoseWithinSafetyLimits`` and ``getInverseKinematicsHasSolution``), started
+Every move is checked before anything is sent (:mod:`armcal.drivers.safety`, with ur_rtde's own
+ceilings, then the controller's ``isPoseWithinSafetyLimits`` and
+``getInverseKinematicsHasSolution``), started
 asynchronously (``moveL`` / ``moveJ_IK`` with ``asynchronous=True``) and followed under our own
 deadline (:mod:`armcal.drivers.ur.motion`): a synchronous move on a dead link hangs for ever. Link
 health is the receive interface's data timestamp advancing plus both ``isConnected()``; a link
@@ -24,7 +25,15 @@ import numpy as np
 
 from armcal.core.errors import DeviceError, LinkLostError, ProtectiveStopError, SafetyError
 from armcal.core.transforms import T_from_ur_pose
-from armcal.drivers.protocols import ArmSample, ArmState, MotionLimits, MotionLinkLost, MoveKind
+from armcal.drivers.protocols import ArmSample, ArmState, MotionLinkLost, MoveKind
+from armcal.drivers.safety import (
+    check_motion,
+    check_state,
+    check_target,
+    check_vector,
+    describe_pose,
+)
+from armcal.drivers.settings import MotionLimits
 from armcal.drivers.ur.dashboard import ControllerStatus
 from armcal.drivers.ur.link import URLink
 from armcal.drivers.ur.motion import follow, lost_during
@@ -34,14 +43,7 @@ from armcal.drivers.ur.recovery import (
     stop_cause,
     wait_quiet,
 )
-from armcal.drivers.ur.safety import (
-    check_motion,
-    check_state,
-    check_target,
-    check_vector,
-    describe_pose,
-)
-from armcal.drivers.ur.settings import URSettings
+from armcal.drivers.ur.settings import UR_RTDE_HARD_LIMITS, URSettings
 from armcal.drivers.ur.stopping import stop_after_loss, stop_on_link
 
 __all__ = ["URArm", "URSettings"]
@@ -62,7 +64,7 @@ class URArm:
     after a LinkLostError; ``recover_protective_stop()`` after a ProtectiveStopError.
 
     Attributes:
-        settings: the validated :class:`~drivers.ur_settings.URSettings`.
+        settings: the validated :class:`~drivers.ur.settings.URSettings`.
         limits: motion limits every move is checked against (``settings.limits``).
     """
 
@@ -213,7 +215,7 @@ class URArm:
         """
         t_call = time.monotonic()
         target = check_target(T_base_tcp, self.limits)
-        check_motion(speed, acceleration, kind, self.limits)
+        check_motion(speed, acceleration, kind, self.limits, UR_RTDE_HARD_LIMITS)
         if not (isinstance(deadline_s, (int, float)) and math.isfinite(deadline_s)
                 and deadline_s > 0):
             raise SafetyError(f"refused move: deadline_s must be a positive number of seconds, "

@@ -19,9 +19,10 @@ import numpy as np
 
 from armcal.core.errors import DeviceError, LinkLostError, ProtectiveStopError
 from armcal.drivers.protocols import MotionLinkLost
+from armcal.drivers.safety import describe_pose
+from armcal.drivers.ur.arrival import pose_error, reached
 from armcal.drivers.ur.link import URLink
 from armcal.drivers.ur.recovery import safety_stop_follows, stop_cause
-from armcal.drivers.ur.safety import describe_pose, pose_error, reached
 from armcal.drivers.ur.settings import URSettings
 from armcal.drivers.ur.stopping import stop_after_loss, stop_on_link
 

@@ -12,8 +12,9 @@ import numpy as np
 
 from armcal.core.errors import DeviceError, LinkLostError, ProtectiveStopError, SafetyError
 from armcal.drivers.protocols import SAFETY_MODE_NAMES
+from armcal.drivers.safety import describe_pose
+from armcal.drivers.ur.arrival import pose_error
 from armcal.drivers.ur.link import URLink
-from armcal.drivers.ur.safety import describe_pose, pose_error
 from armcal.drivers.ur.settings import URSettings
 
 

@@ -15,13 +15,12 @@ import numpy as np
 from pydantic import Field, field_validator, model_validator
 
 from armcal.core.config import BadValue, ConfigModel, Problem, parse
-from armcal.drivers.protocols import MotionLimits
+from armcal.drivers.safety import LIMIT_UNITS, HardLimits
+from armcal.drivers.settings import MotionLimits, SettleSettings
 
 #: ur_rtde's own hard limits (rtde_control_interface.h); larger values raise ValueError there.
-UR_TOOL_SPEED_MAX = 3.0  # m/s
-UR_TOOL_ACCELERATION_MAX = 150.0  # m/s^2
-UR_JOINT_SPEED_MAX = 3.14  # rad/s
-UR_JOINT_ACCELERATION_MAX = 40.0  # rad/s^2
+UR_RTDE_HARD_LIMITS = HardLimits(max_speed=3.0, max_acceleration=150.0, max_joint_speed=3.14,
+                                 max_joint_acceleration=40.0)
 
 
 def _default_limits() -> MotionLimits:
@@ -29,15 +28,12 @@ def _default_limits() -> MotionLimits:
                         workspace_max=np.array([0.8, 0.8, 0.9]))
 
 
-#: (limit name, ur_rtde's hard limit, unit) for every speed and acceleration limit.
-HARD_LIMITS = (("max_speed", UR_TOOL_SPEED_MAX, "m/s"),
-               ("max_acceleration", UR_TOOL_ACCELERATION_MAX, "m/s^2"),
-               ("max_joint_speed", UR_JOINT_SPEED_MAX, "rad/s"),
-               ("max_joint_acceleration", UR_JOINT_ACCELERATION_MAX, "rad/s^2"))
 #: URSettings fields a cell config sets from elsewhere -> where they are set there.
 FROM_CELL_CONFIG = {"limits": "robot.limits", "settle_dwell_s": "robot.settle.dwell_s",
                     "settle_speed_tol": "robot.settle.speed_tol",
                     "settle_timeout_s": "robot.settle.timeout_s"}
+#: The settle defaults are robot.settle's (declared once, in SettleSettings).
+_SETTLE = SettleSettings()
 
 _Positive = Annotated[float, Field(gt=0)]
 
@@ -45,8 +41,8 @@ _Positive = Annotated[float, Field(gt=0)]
 def check_hard_limits(limits: MotionLimits, prefix: str = "limits.") -> MotionLimits:
     """``limits`` unchanged when ur_rtde accepts them; Problem at ``{prefix}<name>`` (e.g.
     ``limits.max_speed``) otherwise."""
-    for name, hard, unit in HARD_LIMITS:
-        value = getattr(limits, name)
+    for name, unit in LIMIT_UNITS.items():
+        value, hard = getattr(limits, name), getattr(UR_RTDE_HARD_LIMITS, name)
         if value > hard:
             raise Problem(f"= {value} {unit} exceeds ur_rtde's hard limit {hard} {unit}",
                           key=f"{prefix}{name}")
@@ -95,10 +91,10 @@ class URSettings(ConfigModel):
     host: Annotated[str, Field(min_length=1)] = Field(description="the controller's address")
     frequency: _Positive = 125.0
     limits: MotionLimits = Field(default_factory=_default_limits)
-    settle_dwell_s: _Positive = 0.3
-    settle_speed_tol: _Positive = 1e-3
+    settle_dwell_s: _Positive = _SETTLE.dwell_s
+    settle_speed_tol: _Positive = _SETTLE.speed_tol
     settle_angular_tol: _Positive = 5e-3
-    settle_timeout_s: _Positive = 5.0
+    settle_timeout_s: _Positive = _SETTLE.timeout_s
     move_deadline_s: _Positive = 30.0
     command_timeout_s: _Positive = 5.0
     getter_timeout_s: _Positive = 2.0

@@ -10,7 +10,8 @@ import pytest
 
 from armcal.core.errors import DeviceError, LinkLostError, ProtectiveStopError, SafetyError
 from armcal.core.transforms import T_from_ur_pose, rotation_angle_between
-from armcal.drivers.protocols import Arm, MotionLimits
+from armcal.drivers.protocols import Arm
+from armcal.drivers.settings import MotionLimits
 from armcal.drivers.sim.arm import SimArm, SimArmSettings
 
 LIMITS = MotionLimits(workspace_min=[0.1, -0.5, 0.05], workspace_max=[0.8, 0.6, 0.8],
@@ -114,6 +115,18 @@ def test_refused_moves_raise_safety_error_and_nothing_moves(target, kw, fragment
     assert time.monotonic() - t0 < 0.3
     np.testing.assert_allclose(arm.true_pose_at(time.monotonic() + 10.0), START, atol=1e-12)
     assert arm.read_pose().tcp_speed is not None and not np.any(arm.read_pose().tcp_speed)
+
+
+def test_ur_rtde_ceilings_hold_above_loose_configured_limits():
+    from armcal.drivers.sim.arm import SIM_HARD_LIMITS
+    from armcal.drivers.ur.settings import UR_RTDE_HARD_LIMITS
+
+    assert SIM_HARD_LIMITS == UR_RTDE_HARD_LIMITS  # the sim refuses what ur_rtde refuses
+    loose = MotionLimits(LIMITS.workspace_min, LIMITS.workspace_max, max_joint_speed=10.0)
+    arm = SimArm(SimArmSettings(limits=loose, start_pose=START))
+    arm.connect()
+    with pytest.raises(SafetyError, match="joint speed 3.5 rad/s exceeds the limit 3.14 rad/s"):
+        _move(arm, _shifted(dx=0.1), speed=3.5, kind="joint")
 
 
 def test_a_path_through_the_unreachable_core_is_refused():

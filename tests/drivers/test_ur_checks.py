@@ -13,19 +13,19 @@ from armcal.core.errors import (
     SafetyError,
 )
 from armcal.core.transforms import T_from_ur_pose
-from armcal.drivers.protocols import Arm, ArmState, MotionLimits
-from armcal.drivers.ur.arm import URArm
-from armcal.drivers.ur.link import translate
-from armcal.drivers.ur.safety import (
+from armcal.drivers.protocols import Arm, ArmState
+from armcal.drivers.safety import (
     check_motion,
     check_state,
     check_target,
     check_vector,
     describe_pose,
-    pose_error,
-    reached,
 )
-from armcal.drivers.ur.settings import URSettings
+from armcal.drivers.settings import MotionLimits
+from armcal.drivers.ur.arm import URArm
+from armcal.drivers.ur.arrival import pose_error, reached
+from armcal.drivers.ur.link import translate
+from armcal.drivers.ur.settings import UR_RTDE_HARD_LIMITS, URSettings
 
 LIMITS = MotionLimits(workspace_min=np.array([-0.5, -0.5, 0.1]),
                       workspace_max=np.array([0.5, 0.5, 0.7]),
@@ -96,7 +96,8 @@ def test_check_motion_accepts_values_at_the_limits_and_applies_ur_hard_limits():
     # directly with a higher limit still refuses
     loose = MotionLimits(LIMITS.workspace_min, LIMITS.workspace_max, max_joint_speed=10.0)
     with pytest.raises(SafetyError, match="exceeds the limit 3.14"):
-        check_motion(3.5, 1.0, "joint", loose)
+        check_motion(3.5, 1.0, "joint", loose, UR_RTDE_HARD_LIMITS)
+    check_motion(3.5, 1.0, "joint", loose)  # without a driver's ceilings: the configured limit
 
 
 def test_check_vector_checks_length_and_finiteness():

@@ -14,7 +14,7 @@ from armcal.capture.guided.planner import (
     plan_poses,
 )
 from armcal.core.errors import DegenerateDataError, InputError
-from armcal.drivers.protocols import MotionLimits
+from armcal.drivers.settings import MotionLimits
 from armcal.solver.camera_model import project_board
 from armcal.solver.observability import relative_rotations
 

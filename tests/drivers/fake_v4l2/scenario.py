@@ -167,7 +167,7 @@ class StandInArm:
     def __init__(self, on_settle):
         import numpy as np
 
-        from armcal.drivers.protocols import MotionLimits
+        from armcal.drivers.settings import MotionLimits
 
         self.np, self.on_settle = np, on_settle
         self.limits = MotionLimits([-1, -1, -1], [1, 1, 1])

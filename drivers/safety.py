@@ -1,26 +1,50 @@
-"""Pre-move checks of the UR adapter, on pure inputs (no controller needed).
+"""Pre-move checks every arm driver applies, on pure inputs (no controller needed).
 
-Every function raises :class:`~solver.errors.SafetyError` (or its subclass
-:class:`~solver.errors.ProtectiveStopError`) with a one-line reason, and nothing is sent to the
-robot when one fails. Poses are ``T_base_tcp`` (4, 4) in metres or UR poses
-``[x, y, z, rx, ry, rz]`` (m, rotation vector in rad); messages report millimetres and degrees.
+The simulated arm and the UR adapter refuse the same things with the same words: a target that
+is not a finite rigid ``T_base_tcp`` or lies outside the workspace box, a speed or acceleration
+that is not finite and positive or exceeds the configured limits (and a driver's own ceilings,
+:class:`HardLimits`), a vector of the wrong length or with NaN, and any arm state that is not
+ready. Every function raises :class:`~armcal.core.errors.SafetyError` (or its subclass
+:class:`~armcal.core.errors.ProtectiveStopError`, or LinkLostError when not connected) with a
+one-line reason, and the caller sends nothing when one fails.
+
+Poses are ``T_base_tcp`` (4, 4) in metres (base frame) or UR poses ``[x, y, z, rx, ry, rz]``
+(m, rotation vector in rad); messages report millimetres and degrees.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
 from armcal.core.errors import InputError, LinkLostError, ProtectiveStopError, SafetyError
-from armcal.core.transforms import T_from_ur_pose, check_rigid, rotation_angle_between, ur_pose_of
-from armcal.drivers.protocols import ArmState, MotionLimits
-from armcal.drivers.ur.settings import (
-    UR_JOINT_ACCELERATION_MAX,
-    UR_JOINT_SPEED_MAX,
-    UR_TOOL_ACCELERATION_MAX,
-    UR_TOOL_SPEED_MAX,
-)
+from armcal.core.transforms import check_rigid, ur_pose_of
+from armcal.drivers.protocols import ArmState
+from armcal.drivers.settings import MotionLimits
+
+#: The unit of each speed and acceleration limit (the fields of MotionLimits and HardLimits).
+LIMIT_UNITS = {"max_speed": "m/s", "max_acceleration": "m/s^2", "max_joint_speed": "rad/s",
+               "max_joint_acceleration": "rad/s^2"}
+
+
+@dataclass(frozen=True)
+class HardLimits:
+    """A driver's own ceilings, above which no configured :class:`MotionLimits` can lift a move
+    (for ur_rtde: the values beyond which its calls raise ValueError).
+
+    Attributes:
+        max_speed: TCP linear speed, m/s.
+        max_acceleration: TCP linear acceleration, m/s^2.
+        max_joint_speed: joint speed, rad/s.
+        max_joint_acceleration: joint acceleration, rad/s^2.
+    """
+
+    max_speed: float
+    max_acceleration: float
+    max_joint_speed: float
+    max_joint_acceleration: float
 
 
 def describe_pose(pose6) -> str:
@@ -34,7 +58,7 @@ def describe_pose(pose6) -> str:
 
 
 def check_target(T_base_tcp, limits: MotionLimits) -> np.ndarray:
-    """Check a commanded TCP target and return it as a UR pose (6,) for ur_rtde.
+    """Check a commanded TCP target and return it as a UR pose (6,) (m, rotation vector rad).
 
     Refuses a target that is not a finite (4, 4) rigid transform or whose position lies outside
     the workspace box of ``limits`` (base frame, metres).
@@ -61,7 +85,7 @@ def check_vector(values, n: int, what: str) -> list[float]:
     """Return ``values`` as a list of ``n`` finite floats, else SafetyError naming ``what``.
 
     ur_rtde does not check vector lengths (a 5-element q makes a malformed package), so every
-    vector is checked here before it is sent.
+    vector is checked before it is sent.
     """
     arr = np.asarray(values, dtype=float).reshape(-1)
     if arr.shape != (n,):
@@ -71,33 +95,34 @@ def check_vector(values, n: int, what: str) -> list[float]:
     return [float(v) for v in arr]
 
 
-def check_motion(speed: float, acceleration: float, kind: str, limits: MotionLimits) -> None:
+def check_motion(speed: float, acceleration: float, kind: str, limits: MotionLimits,
+                 hard: HardLimits | None = None) -> None:
     """Refuse a speed/acceleration that is not finite and positive or exceeds the limits.
 
     ``kind`` "linear": TCP m/s and m/s^2 against ``max_speed``/``max_acceleration``;
     "joint": rad/s and rad/s^2 against ``max_joint_speed``/``max_joint_acceleration``; both
-    also against ur_rtde's hard limits.
+    also against the driver's ceilings ``hard`` when given (the lower of the two is the limit).
     """
     if kind == "linear":
-        table = (("speed", speed, limits.max_speed, UR_TOOL_SPEED_MAX, "m/s"),
-                 ("acceleration", acceleration, limits.max_acceleration,
-                  UR_TOOL_ACCELERATION_MAX, "m/s^2"))
+        table = (("speed", speed, "max_speed"), ("acceleration", acceleration, "max_acceleration"))
     elif kind == "joint":
-        table = (("joint speed", speed, limits.max_joint_speed, UR_JOINT_SPEED_MAX, "rad/s"),
-                 ("joint acceleration", acceleration, limits.max_joint_acceleration,
-                  UR_JOINT_ACCELERATION_MAX, "rad/s^2"))
+        table = (("joint speed", speed, "max_joint_speed"),
+                 ("joint acceleration", acceleration, "max_joint_acceleration"))
     else:
         raise SafetyError(f"refused move: kind must be 'linear' or 'joint', got {kind!r}")
-    for name, value, limit, hard, unit in table:
+    for name, value, field in table:
+        limit, unit = getattr(limits, field), LIMIT_UNITS[field]
+        if hard is not None:
+            limit = min(limit, getattr(hard, field))
         try:
             v = float(value)
         except (TypeError, ValueError):
             raise SafetyError(f"refused move: {name} {value!r} is not a number") from None
         if not math.isfinite(v) or v <= 0:
             raise SafetyError(f"refused move: {name} must be finite and positive, got {v!r}")
-        if v > min(limit, hard):
+        if v > limit:
             raise SafetyError(f"refused move: {name} {v:g} {unit} exceeds the limit "
-                              f"{min(limit, hard):g} {unit}")
+                              f"{limit:g} {unit}")
 
 
 def check_state(state: ArmState) -> None:
@@ -117,16 +142,3 @@ def check_state(state: ArmState) -> None:
                 "inspect the cause, then call recover_protective_stop()")
         raise ProtectiveStopError(f"refused move: {text} ({hint})")
     raise SafetyError(f"refused move: {text}")
-
-
-def pose_error(actual6, target6) -> tuple[float, float]:
-    """(position error m, rotation error rad) between two UR poses (6,)."""
-    a, t = np.asarray(actual6, float), np.asarray(target6, float)
-    position = float(np.linalg.norm(a[:3] - t[:3]))
-    return position, rotation_angle_between(T_from_ur_pose(a), T_from_ur_pose(t))
-
-
-def reached(actual6, target6, position_tol: float, orientation_tol: float) -> bool:
-    """True when ``actual6`` is within the tolerances (m, rad) of ``target6``."""
-    position, rotation = pose_error(actual6, target6)
-    return position <= position_tol and rotation <= orientation_tol
