@@ -29,10 +29,8 @@ from typing import Annotated, Any, ClassVar, Literal, get_args, get_origin
 
 from pydantic import BaseModel, BeforeValidator, ConfigDict, ValidationError, ValidationInfo
 
-from armcal.core.errors import InputError
+from armcal.core.errors import InputError, short_repr
 
-#: Longest value representation put in a message (longer ones are cut).
-MAX_VALUE_CHARS = 60
 _UNSET = object()
 
 
@@ -177,21 +175,6 @@ def _error_text(error: dict, model_cls: type[BaseModel]) -> str:
         expected = _expected(model_cls, loc) or _from_message(error["msg"])
     subject = f"'{path}' must be" if path else "expected"
     return f"{subject} {expected}, got {short_repr(value)}"
-
-
-def short_repr(value: Any) -> str:
-    """``repr(value)`` on one line, cut to about :data:`MAX_VALUE_CHARS` characters."""
-    text = repr(value)
-    if "\n" in text:  # e.g. a numpy array: one line
-        text = " ".join(text.split())
-    if len(text) <= MAX_VALUE_CHARS:
-        return text
-    text = text[:MAX_VALUE_CHARS - 3] + "..."
-    if isinstance(value, str):
-        return f"{text} ({len(value)} characters)"
-    if hasattr(value, "__len__"):
-        return f"{text} ({len(value)} items)"
-    return text
 
 
 def _dotted(loc: tuple) -> str:

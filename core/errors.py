@@ -15,6 +15,10 @@ into exit codes (``exit_code`` below); library code raises and never exits.
 
 from __future__ import annotations
 
+from typing import Any
+
+#: Longest value representation put in a message (longer ones are cut).
+MAX_VALUE_CHARS = 60
 
 class ArmcalError(Exception):
     """Root of every error armcal raises on purpose. ``str(err)`` is a one-line message."""
@@ -58,3 +62,19 @@ class ValidationFailed(ArmcalError):
     """A calibration did not meet its validation thresholds."""
 
     exit_code = 1
+
+
+def short_repr(value: Any) -> str:
+    """``repr(value)`` on one line, cut to about :data:`MAX_VALUE_CHARS` characters (for the
+    ``got ...`` part of a message)."""
+    text = repr(value)
+    if "\n" in text:  # e.g. a numpy array: one line
+        text = " ".join(text.split())
+    if len(text) <= MAX_VALUE_CHARS:
+        return text
+    text = text[:MAX_VALUE_CHARS - 3] + "..."
+    if isinstance(value, str):
+        return f"{text} ({len(value)} characters)"
+    if hasattr(value, "__len__"):
+        return f"{text} ({len(value)} items)"
+    return text
