@@ -28,7 +28,9 @@ examples)::
                   camera_link_to_optical}   # ROS frame ids; rep103 or [x, y, z, r, p, y]
 
 Every section is validated at load, the driver sections included (a typo under ``camera.v4l2``
-fails ``armcal plan`` as it fails ``armcal check``). Every error is ONE
+fails ``armcal plan`` as it fails ``armcal check``). Each driver section is its driver's model;
+an arm driver's model (:class:`~armcal.drivers.arm_section.ArmSection`) also says what it takes
+from ``robot.limits`` / ``settle`` / ``start_pose`` and which limits it accepts. Every error is ONE
 :class:`~armcal.core.errors.InputError` line naming the file and the key
 (``robot.limits.max_speed``), see :mod:`armcal.core.config`. ``robot.ur`` gets ``limits`` and
 the settle values from ``robot.limits`` / ``robot.settle``, ``robot.sim`` its limits and start
@@ -62,37 +64,28 @@ from armcal.core.config import (
     ConfigModel,
     Missing,
     Problem,
-    fill_in,
     parse,
     where_of,
 )
 from armcal.core.errors import InputError
 from armcal.core.frames import Setup
+from armcal.drivers.arm_section import ArmSection, RobotValues
 from armcal.drivers.settings import MotionLimits, SettleSettings, SetupName, TcpPose
-from armcal.drivers.sim.settings import (
-    ARM_SECTION_KEYS,
-    TRUTH_SECTION_KEYS,
-    SimArmSettings,
-    SimCameraSettings,
-    SimCellTruth,
-    check_image_size,
-    sim_arm_input,
-    truth_input,
-)
-from armcal.drivers.ur.settings import FROM_CELL_CONFIG as UR_FROM_CELL_CONFIG
-from armcal.drivers.ur.settings import URSettings, check_hard_limits
+from armcal.drivers.sim.settings import SimArmSettings, SimCameraSettings, SimCellTruth
+from armcal.drivers.ur.settings import URSettings
 from armcal.drivers.v4l2.settings import V4L2Settings
 from armcal.solver.board import BoardSpec, board_from_dict
 from armcal.solver.camera_model import Intrinsics
 
-__all__ = ["CellConfig", "RobotConfig", "CameraConfig", "SettleSettings", "PlanConfig",
+__all__ = ["CellConfig", "RobotConfig", "CameraConfig", "RecoverySettings", "PlanConfig",
            "PlanPoseSettings", "ValidationConfig", "builtin_config_path", "load_cell_config",
            "cell_config_from_dict"]
 
-ROBOT_DRIVERS = ("sim", "ur")
+#: ``robot.driver`` -> the model of the driver's own section ``robot.<driver>`` (the model
+#: says what it takes from robot.limits / settle / start_pose and which limits it accepts).
+ARM_SECTIONS: dict[str, type[ArmSection]] = {"sim": SimArmSettings, "ur": URSettings}
+ROBOT_DRIVERS = tuple(ARM_SECTIONS)
 CAMERA_DRIVERS = ("sim", "v4l2")
-#: The keys of ``robot.ur`` (URSettings without what robot.limits / robot.settle give).
-UR_SECTION_KEYS = tuple(sorted(set(URSettings.model_fields) - set(UR_FROM_CELL_CONFIG)))
 
 _Positive = Annotated[float, Field(gt=0)]
 
@@ -155,7 +148,7 @@ class RobotConfig(_KeepsRaw):
         raw: the whole ``robot`` mapping as written.
     """
 
-    section_keys = {"ur": UR_SECTION_KEYS, "sim": ARM_SECTION_KEYS}
+    section_keys = {name: section.file_keys() for name, section in ARM_SECTIONS.items()}
 
     driver: Literal[ROBOT_DRIVERS] = Field(description="ur or sim")
     limits: MotionLimits = Field(description="every move is checked against them")
@@ -168,7 +161,8 @@ class RobotConfig(_KeepsRaw):
     @field_validator("limits")
     @classmethod
     def _limits_fit_the_driver(cls, limits: MotionLimits, info: ValidationInfo) -> MotionLimits:
-        return check_hard_limits(limits, "") if info.data.get("driver") == "ur" else limits
+        section = ARM_SECTIONS.get(info.data.get("driver"))
+        return limits if section is None else section.check_robot_limits(limits)
 
     @field_validator("start_pose", mode="before")
     @classmethod
@@ -177,26 +171,15 @@ class RobotConfig(_KeepsRaw):
             raise Missing("UR pose [x, y, z, rx, ry, rz]: the simulated arm starts there")
         return value
 
-    @field_validator("ur", mode="before")
+    @field_validator(*ARM_SECTIONS, mode="before")
     @classmethod
-    def _ur_from_robot(cls, value: Any, info: ValidationInfo) -> Any:
-        section = _driver_section(value, info, "ur", "robot")
-        if not isinstance(section, dict):
-            return section  # None (another driver), or not a mapping (reported as such)
-        limits, settle = info.data.get("limits"), info.data.get("settle")
-        if limits is None or settle is None:
-            return None  # their own error is reported
-        return fill_in(section, {"limits": limits, "settle_dwell_s": settle.dwell_s,
-                                 "settle_speed_tol": settle.speed_tol,
-                                 "settle_timeout_s": settle.timeout_s}, UR_FROM_CELL_CONFIG)
-
-    @field_validator("sim", mode="before")
-    @classmethod
-    def _sim_from_robot(cls, value: Any, info: ValidationInfo) -> Any:
-        section = _driver_section(value, info, "sim", "robot")
+    def _driver_section_input(cls, value: Any, info: ValidationInfo) -> Any:
+        section = _driver_section(value, info, info.field_name, "robot")
         if section is None:
             return None
-        return sim_arm_input(section, info.data.get("limits"), info.data.get("start_pose"))
+        robot = RobotValues(limits=info.data.get("limits"), settle=info.data.get("settle"),
+                            start_pose=info.data.get("start_pose"))
+        return ARM_SECTIONS[info.field_name].section_input(section, robot)
 
     @model_validator(mode="after")
     def _start_pose_in_workspace(self) -> RobotConfig:
@@ -263,7 +246,7 @@ class CellConfig(ConfigModel):
         frame_names: the cell's ROS frame names (each None: armcal's default).
     """
 
-    section_keys = {"truth": TRUTH_SECTION_KEYS}
+    section_keys = {"truth": SimCellTruth.file_keys()}
 
     setup: SetupName = Setup.EYE_TO_HAND
     board: Annotated[BoardSpec, BeforeValidator(_board)] = Field(
@@ -291,7 +274,7 @@ class CellConfig(ConfigModel):
             if value is None:
                 raise Missing("a simulated cell needs its ground truth: see "
                               "configs/sim_cell.yaml")
-            return truth_input(value, info.data.get("setup"))
+            return SimCellTruth.section_input(value, info.data.get("setup"))
         if value is not None:
             raise Problem("is only for a simulated cell (robot.driver: sim)")
         return None
@@ -303,7 +286,7 @@ class CellConfig(ConfigModel):
             raise Problem(f"robot.driver is {robot!r} but camera.driver is {camera!r}: a "
                           "simulated cell needs both to be 'sim'")
         if self.truth is not None and self.camera.sim is not None:
-            check_image_size(self.camera.sim, self.truth)
+            self.truth.check_camera(self.camera.sim)
         context = info.context or {}
         self._path = context.get("path")
         self._where = context.get("where", "cell config")

@@ -46,20 +46,11 @@ from pydantic import (
 
 from armcal.core.config import ConfigModel, parse, where_of
 from armcal.core.frames import Setup
-from armcal.drivers.settings import MotionLimits, TcpPose
+from armcal.drivers.arm_section import RobotValues
+from armcal.drivers.settings import MotionLimits, SetupName, TcpPose
 from armcal.drivers.sim.arm import SimArm
 from armcal.drivers.sim.camera import SimCamera
-from armcal.drivers.sim.settings import (
-    ARM_SECTION_KEYS,
-    TRUTH_SECTION_KEYS,
-    SetupName,
-    SimArmSettings,
-    SimCameraSettings,
-    SimCellTruth,
-    check_image_size,
-    sim_arm_input,
-    truth_input,
-)
+from armcal.drivers.sim.settings import SimArmSettings, SimCameraSettings, SimCellTruth
 from armcal.solver.board import BoardSpec, board_from_dict
 
 __all__ = ["SimCellSettings", "SimCellTruth", "SimArmSettings", "SimCameraSettings",
@@ -105,7 +96,7 @@ class _SimRobotFile(ConfigModel):
     """``robot`` as the simulated arm reads it."""
 
     model_config = ConfigDict(extra="ignore")
-    section_keys = {"sim": ARM_SECTION_KEYS}
+    section_keys = {"sim": SimArmSettings.file_keys()}
 
     limits: MotionLimits = Field(description="every move is checked against them")
     start_pose: TcpPose = Field(description="UR pose [x, y, z, rx, ry, rz]")
@@ -114,7 +105,9 @@ class _SimRobotFile(ConfigModel):
     @field_validator("sim", mode="before")
     @classmethod
     def _fill_in(cls, value: Any, info: ValidationInfo) -> Any:
-        return sim_arm_input(value, info.data.get("limits"), info.data.get("start_pose"))
+        robot = RobotValues(limits=info.data.get("limits"), settle=None,
+                            start_pose=info.data.get("start_pose"))
+        return SimArmSettings.section_input(value, robot)
 
 
 class _SimCameraFile(ConfigModel):
@@ -130,7 +123,7 @@ class _SimCellFile(ConfigModel):
     """A cell config as the simulated cell reads it (other keys are ignored)."""
 
     model_config = ConfigDict(extra="ignore")
-    section_keys = {"truth": TRUTH_SECTION_KEYS}
+    section_keys = {"truth": SimCellTruth.file_keys()}
 
     setup: SetupName = Setup.EYE_TO_HAND
     board: Annotated[BoardSpec, BeforeValidator(_board)] = Field(
@@ -142,11 +135,11 @@ class _SimCellFile(ConfigModel):
     @field_validator("truth", mode="before")
     @classmethod
     def _with_setup(cls, value: Any, info: ValidationInfo) -> Any:
-        return truth_input(value, info.data.get("setup"))
+        return SimCellTruth.section_input(value, info.data.get("setup"))
 
     @model_validator(mode="after")
     def _camera_fits_truth(self) -> _SimCellFile:
-        check_image_size(self.camera.sim, self.truth)
+        self.truth.check_camera(self.camera.sim)
         return self
 
 

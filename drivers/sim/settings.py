@@ -8,10 +8,12 @@ config (``configs/sim_cell.yaml``):
 
 - ``robot.sim`` is :class:`SimArmSettings` without ``limits`` and ``start_pose``: they come from
   ``robot.limits`` and ``robot.sim.initial_pose`` (default ``robot.start_pose``), see
-  :func:`sim_arm_input`; ``robot.sim.fault``: ``protective_stop``, ``program_stopped``,
-  ``emergency_stop``, ``unreachable`` (for tests and demos);
+  :meth:`SimArmSettings.section_input`; ``robot.sim.fault``: ``protective_stop``,
+  ``program_stopped``, ``emergency_stop``, ``unreachable`` (for tests and demos);
 - ``camera.sim`` is :class:`SimCameraSettings` (``fault``: ``unplugged``, ``dropped``);
-- ``truth`` is :class:`SimCellTruth` with the file's ``setup`` (:func:`truth_input`).
+- ``truth`` is :class:`SimCellTruth` with the file's ``setup``
+  (:meth:`SimCellTruth.section_input`); :meth:`SimCellTruth.check_camera` checks ``camera.sim``
+  against it.
 """
 
 from __future__ import annotations
@@ -41,6 +43,7 @@ from armcal.core.config import (
 from armcal.core.errors import InputError
 from armcal.core.frames import Setup
 from armcal.core.transforms import T_from_rotvec, check_rigid
+from armcal.drivers.arm_section import ArmSection, RobotValues
 from armcal.drivers.settings import MotionLimits, SetupName, TcpPose, tcp_pose_from_ur
 from armcal.solver.board import BoardSpec
 from armcal.solver.camera_model import Intrinsics
@@ -61,8 +64,8 @@ _TcpOffset = vector(6, "a list of 6 numbers (UR pose of the TCP on the flange, m
 _Point = vector(3, "a list of 3 numbers (m, base frame)")
 
 
-class SimArmSettings(ConfigModel):
-    """How the simulated arm behaves.
+class SimArmSettings(ArmSection):
+    """How the simulated arm behaves (the cell config's ``robot.sim``).
 
     Attributes:
         limits: motion limits every commanded move is checked against.
@@ -86,6 +89,10 @@ class SimArmSettings(ConfigModel):
             ``emergency_stop``: e-stop engaged; ``unreachable``: ``connect()`` fails).
     """
 
+    set_elsewhere = {"limits": "robot.limits",
+                     "start_pose": "robot.start_pose (or robot.sim.initial_pose)"}
+    extra_keys = ("initial_pose",)
+
     limits: MotionLimits = Field(description="every move is checked against them")
     start_pose: TcpPose = Field(description="UR pose [x, y, z, rx, ry, rz], m and rad")
     tcp_offset: _TcpOffset = (0.0,) * 6
@@ -108,35 +115,29 @@ class SimArmSettings(ConfigModel):
                           "0 <= reach_min < reach_max", key="reach_min")
         return self
 
+    @classmethod
+    def values_from_robot(cls, robot: RobotValues) -> dict[str, Any] | None:
+        """``robot.limits`` and the start pose (None when either is unknown)."""
+        if robot.limits is None or robot.start_pose is None:
+            return None
+        return {"limits": robot.limits, "start_pose": robot.start_pose}
 
-#: SimArmSettings values a cell config sets elsewhere -> where.
-ARM_FROM_CELL_CONFIG = {"limits": "robot.limits",
-                        "start_pose": "robot.start_pose (or robot.sim.initial_pose)"}
-#: The keys of a cell config's ``robot.sim`` section.
-ARM_SECTION_KEYS = tuple(sorted({*SimArmSettings.model_fields, "initial_pose"}
-                                - set(ARM_FROM_CELL_CONFIG)))
+    @classmethod
+    def section_input(cls, section: Any, robot: RobotValues) -> Any:
+        """The section with ``limits`` (``robot.limits``) and ``start_pose``: the section's own
+        ``initial_pose`` (a UR pose, m and rad), else ``robot.start_pose`` (4, 4)."""
+        if not isinstance(section, dict):
+            return super().section_input(section, robot)
+        data = dict(section)
+        initial = data.pop("initial_pose", None)
+        if initial is not None:
+            try:
+                robot = dataclasses.replace(robot, start_pose=tcp_pose_from_ur(initial))
+            except BadValue as exc:
+                raise BadValue(exc.expected, key="initial_pose", value=initial) from None
+        return super().section_input(data, robot)
 
 
-def sim_arm_input(section: Any, limits: MotionLimits | None, start_pose: np.ndarray | None):
-    """What :class:`SimArmSettings` is validated from, for a cell config's ``robot.sim`` mapping
-    (None: empty): the section with ``limits`` (validated ``robot.limits``) and ``start_pose``
-    (``robot.sim.initial_pose``, a UR pose, or else the validated ``robot.start_pose``, (4, 4)).
-
-    None when ``limits`` or the start pose is unknown (their own error is reported already).
-    Problem when the section sets ``limits`` or ``start_pose`` itself."""
-    section = {} if section is None else section
-    if not isinstance(section, dict):
-        return section  # reported by the model: must be a mapping
-    data = dict(section)
-    initial = data.pop("initial_pose", None)
-    if initial is not None:
-        try:
-            start_pose = tcp_pose_from_ur(initial)
-        except BadValue as exc:
-            raise BadValue(exc.expected, key="initial_pose", value=initial) from None
-    if limits is None or start_pose is None:
-        return None
-    return fill_in(data, {"limits": limits, "start_pose": start_pose}, ARM_FROM_CELL_CONFIG)
 
 
 class SimCameraSettings(ConfigModel):
@@ -274,6 +275,28 @@ class SimCellTruth(ConfigModel):
                                             self.square_size, self.intrinsics)
         return self
 
+    @classmethod
+    def file_keys(cls) -> tuple[str, ...]:
+        """The keys of a file's ``truth`` section (``setup`` is the file's own)."""
+        return tuple(sorted(set(cls.model_fields) - {"setup"}))
+
+    @classmethod
+    def section_input(cls, section: Any, setup: Setup | None) -> Any:
+        """What the truth is validated from, for a file's ``truth`` mapping: the section with
+        the file's (validated) ``setup``; None when the setup is unknown."""
+        if not isinstance(section, dict) or setup is None:
+            return section if setup is not None else None
+        return fill_in(section, {"setup": setup}, {"setup": "setup"})
+
+    def check_camera(self, camera: SimCameraSettings) -> None:
+        """Problem at ``camera.sim.width`` / ``height`` when it differs from the true
+        intrinsics' (the simulated camera renders with those)."""
+        for key, true in (("width", self.intrinsics.width), ("height", self.intrinsics.height)):
+            asked = getattr(camera, key)
+            if asked is not None and asked != true:
+                raise Problem(f"is {asked!r} but the true intrinsics (truth.intrinsics) are for "
+                              f"{key} {true}", key=f"camera.sim.{key}")
+
     @property
     def hand_eye(self) -> HandEye:
         """The true transforms, square side and intrinsics as one model."""
@@ -292,24 +315,3 @@ class SimCellTruth(ConfigModel):
             marker = self.marker_size or nominal.marker_size * self.square_size / \
                 nominal.square_size
         return dataclasses.replace(nominal, square_size=self.square_size, marker_size=marker)
-
-
-#: The keys of a file's ``truth`` section (``setup`` is the file's own).
-TRUTH_SECTION_KEYS = tuple(sorted(set(SimCellTruth.model_fields) - {"setup"}))
-
-
-def truth_input(section: Any, setup: Setup | None):
-    """What :class:`SimCellTruth` is validated from, for a file's ``truth`` mapping: the
-    section with the file's (validated) ``setup``; None when the setup is unknown."""
-    if not isinstance(section, dict) or setup is None:
-        return section if setup is not None else None
-    return fill_in(section, {"setup": setup}, {"setup": "setup"})
-
-
-def check_image_size(camera: SimCameraSettings, truth: SimCellTruth) -> None:
-    """Problem at ``camera.sim.width`` / ``height`` when it differs from the true intrinsics'."""
-    for key, true in (("width", truth.intrinsics.width), ("height", truth.intrinsics.height)):
-        asked = getattr(camera, key)
-        if asked is not None and asked != true:
-            raise Problem(f"is {asked!r} but the true intrinsics (truth.intrinsics) are for "
-                          f"{key} {true}", key=f"camera.sim.{key}")

@@ -1,8 +1,8 @@
 """Settings of the Universal Robots adapter (:mod:`drivers.ur`), validated once.
 
-:class:`URSettings` is a config section (:class:`~armcal.core.config.ConfigModel`): the cell
-config's ``robot.ur`` (with ``limits`` and the settle values filled in from ``robot.limits`` and
-``robot.settle``), or a mapping read by :meth:`URSettings.from_dict`. Every bad value raises
+:class:`URSettings` is a config section (:class:`~armcal.drivers.arm_section.ArmSection`): the
+cell config's ``robot.ur`` (with ``limits`` and the settle values filled in from ``robot.limits``
+and ``robot.settle``), or a mapping read by :meth:`URSettings.from_dict`. Every bad value raises
 :class:`~armcal.core.errors.InputError` naming the file (``where``) and the key. Units: seconds,
 Hz, metres, radians (limits: m/s, m/s^2, rad/s, rad/s^2).
 """
@@ -14,7 +14,8 @@ from typing import Annotated, Any
 import numpy as np
 from pydantic import Field, field_validator, model_validator
 
-from armcal.core.config import BadValue, ConfigModel, Problem, parse
+from armcal.core.config import BadValue, Problem, parse
+from armcal.drivers.arm_section import ArmSection, RobotValues
 from armcal.drivers.safety import LIMIT_UNITS, HardLimits
 from armcal.drivers.settings import MotionLimits, SettleSettings
 
@@ -28,10 +29,6 @@ def _default_limits() -> MotionLimits:
                         workspace_max=np.array([0.8, 0.8, 0.9]))
 
 
-#: URSettings fields a cell config sets from elsewhere -> where they are set there.
-FROM_CELL_CONFIG = {"limits": "robot.limits", "settle_dwell_s": "robot.settle.dwell_s",
-                    "settle_speed_tol": "robot.settle.speed_tol",
-                    "settle_timeout_s": "robot.settle.timeout_s"}
 #: The settle defaults are robot.settle's (declared once, in SettleSettings).
 _SETTLE = SettleSettings()
 
@@ -49,8 +46,8 @@ def check_hard_limits(limits: MotionLimits, prefix: str = "limits.") -> MotionLi
     return limits
 
 
-class URSettings(ConfigModel):
-    """How to reach and drive one UR controller.
+class URSettings(ArmSection):
+    """How to reach and drive one UR controller (the cell config's ``robot.ur``).
 
     Attributes:
         host: controller address (IP or name).
@@ -87,6 +84,10 @@ class URSettings(ConfigModel):
         stop_confirm_timeout_s: then how long to watch a fresh RTDE stream for the arm at
             rest, s.
     """
+
+    set_elsewhere = {"limits": "robot.limits", "settle_dwell_s": "robot.settle.dwell_s",
+                     "settle_speed_tol": "robot.settle.speed_tol",
+                     "settle_timeout_s": "robot.settle.timeout_s"}
 
     host: Annotated[str, Field(min_length=1)] = Field(description="the controller's address")
     frequency: _Positive = 125.0
@@ -125,6 +126,20 @@ class URSettings(ConfigModel):
     def _within_ur_rtde_limits(self) -> URSettings:
         check_hard_limits(self.limits)
         return self
+
+    @classmethod
+    def values_from_robot(cls, robot: RobotValues) -> dict[str, Any] | None:
+        """``robot.limits`` and ``robot.settle``'s values (None when either is unknown)."""
+        if robot.limits is None or robot.settle is None:
+            return None
+        return {"limits": robot.limits, "settle_dwell_s": robot.settle.dwell_s,
+                "settle_speed_tol": robot.settle.speed_tol,
+                "settle_timeout_s": robot.settle.timeout_s}
+
+    @classmethod
+    def check_robot_limits(cls, limits: MotionLimits) -> MotionLimits:
+        """``robot.limits`` within ur_rtde's hard limits (Problem at ``max_speed`` etc.)."""
+        return check_hard_limits(limits, "")
 
     @classmethod
     def from_dict(cls, mapping: Any, where: str) -> URSettings:
