@@ -13,6 +13,7 @@ import numpy as np
 from armcal.core.frames import Setup
 from armcal.solver.priors import robot_preset
 from armcal.solver.result import CalibrationResult
+from armcal.solver.state_index import N_TRANSFORMS_AND_SCALE, StateIndex
 
 
 def parent_frame_of(name: str) -> str:
@@ -38,16 +39,14 @@ def floor_of(result: CalibrationResult) -> tuple[float, float] | None:
     a tool position error comes mostly from joint offsets, which turn the tool (and all that is
     calibrated from it) by about the error over r, whatever the per-frame rotation level shows.
     Returns (m, rad) per axis."""
-    if result.robot_sigma_translation_m is not None:
-        level = (result.robot_sigma_translation_m, result.robot_sigma_rotation_rad)
-    elif result.arm_level is not None:
-        level = result.arm_level
-    else:
+    level = result.robot_sigma or result.arm_level
+    if level is None:
         return None
     preset = robot_preset(result.options.robot_model)
     out = []
-    for sigma, rep, absolute in ((level[0], preset.repeatability_m, preset.translation_m),
-                                 (level[1], preset.repeatability_rad, preset.rotation_rad)):
+    for sigma, rep, absolute in (
+            (level.translation_m, preset.repeatability_m, preset.translation_m),
+            (level.rotation_rad, preset.repeatability_rad, preset.rotation_rad)):
         w = float(np.clip((sigma / rep - 2.0) / 2.0, 0.0, 1.0))
         beyond = float(np.sqrt(max(sigma ** 2 - rep ** 2, 0.0)))
         out.append((1 - w) * beyond + w * max(sigma, absolute))
@@ -69,8 +68,9 @@ def floor_covariance(params13: np.ndarray, setup, floor: tuple[float, float],
     ``sigma_t^2 I + sigma_r^2 (|d|^2 I - d d^T)``, rotation ``sigma_r^2 I``; a camera a metre from
     the work area thus inherits the arm's angular error times a metre."""
     st, sr = floor
-    add = np.zeros((13, 13))
-    for name, sl in zip(Setup(setup).transform_names, (slice(0, 6), slice(6, 12)), strict=True):
+    ix = StateIndex
+    add = np.zeros((N_TRANSFORMS_AND_SCALE, N_TRANSFORMS_AND_SCALE))
+    for name, sl in zip(Setup(setup).transform_names, (ix.camera, ix.board), strict=True):
         t = np.asarray(params13[sl][:3], float)
         pivot = np.zeros(3) if parent_frame_of(name) == "tcp" or tcp_centre is None \
             else np.asarray(tcp_centre, float)

@@ -25,12 +25,16 @@ import numpy as np
 from armcal.solver.lsq import free_indices, residuals_and_jacobian
 from armcal.solver.residuals import start_vector
 from armcal.solver.result import CalibrationResult
+from armcal.solver.robot_sigma import RobotSigma
 from armcal.solver.segments import frame_gram, row_slots
+from armcal.solver.state_index import StateIndex
 
 #: Resamples with fewer distinct frames than this are checked for degeneracy (too few frames,
 #: rotation about one axis) and left out like a failed re-solve; larger ones cannot be
 #: degenerate when the whole set is not, and the check's pairwise rotations would grow as N^2.
 DEGENERACY_CHECK_MAX_FRAMES = 40
+#: Robot sigmas of a layout without pose corrections (they weigh nothing there).
+UNUSED_ROBOT_SIGMA = RobotSigma(1.0, 1.0)
 
 
 def _per_frame(rows_frame: np.ndarray, J: np.ndarray, r: np.ndarray, F: int):
@@ -82,9 +86,9 @@ def linearise(problem, result: CalibrationResult) -> Linearised:
     robust = opt.cost == "robust"
     frames = list(result.frame_indices)
     masks = dict(zip(frames, result.point_masks, strict=True))
-    sig = (result.robot_sigma_translation_m or 1.0, result.robot_sigma_rotation_rad or 1.0)
-    L = build_layout(problem, frames, masks, opt, result.corner_sigma_px, sig, he.intrinsics,
-                     robust, result.priors, result.intrinsics_refined)
+    L = build_layout(problem, frames, masks, opt, result.corner_sigma_px,
+                     result.robot_sigma or UNUSED_ROBOT_SIGMA, he.intrinsics, robust,
+                     result.priors, result.intrinsics_refined)
     theta = start_vector(L, he.T_mount_camera, he.T_mount_board, he.square_size,
                          result.corrections_theta if robust else None)
     gidx = free_indices(L, opt.fix_square_size, not opt.refine_k3)
@@ -102,14 +106,14 @@ def linearise(problem, result: CalibrationResult) -> Linearised:
 
 def one_step_resamples(problem, result: CalibrationResult, samples: list[np.ndarray]
                        ) -> np.ndarray:
-    """(B, 13) parameters ``[t_X, r_X, t_Y, r_Y, s (m)]`` of every resample (indices into the
-    result's used frames), one Gauss-Newton step each from the solution; NaN rows for
-    resamples whose frames are degenerate."""
+    """(B, 13) parameters ``[t_X, r_X, t_Y, r_Y, s (m)]`` (``StateIndex.transforms_and_scale``)
+    of every resample (indices into the result's used frames), one Gauss-Newton step each from
+    the solution; NaN rows for resamples whose frames are degenerate."""
     lin = linearise(problem, result)
     F = lin.H.shape[0]
     W = np.array([np.bincount(s, minlength=F) for s in samples], float)      # (B, F)
-    out = lin.step(W)[:, :13].copy()
-    out[:, 12] *= lin.layout.s0
+    out = lin.step(W)[:, StateIndex.transforms_and_scale].copy()
+    out[:, StateIndex.scale] *= lin.layout.s0
     out[_degenerate(problem, list(result.frame_indices), samples)] = np.nan
     return out
 
@@ -129,7 +133,7 @@ def one_step_models(problem, result: CalibrationResult, train: list[np.ndarray])
     models = []
     for theta in lin.step(W):
         X, Y = transforms_of(theta)
-        models.append(HandEye(result.setup, X, Y, float(theta[12] * lin.layout.s0),
+        models.append(HandEye(result.setup, X, Y, float(theta[StateIndex.scale] * lin.layout.s0),
                               intrinsics_of(lin.layout, theta)))
     return models
 

@@ -16,6 +16,7 @@ import numpy as np
 from armcal.solver.blas_threads import single_threaded
 from armcal.solver.problem import CalibrationProblem
 from armcal.solver.residuals import left_jacobian, make_layout, sparse_jacobian, start_vector
+from armcal.solver.robot_sigma import RobotSigma
 from armcal.solver.synthetic import SyntheticTruth
 
 
@@ -81,21 +82,23 @@ def cramer_rao_bound(problem: CalibrationProblem, truth: SyntheticTruth, frames=
     cfg = truth.config
     idx = list(range(len(problem.observations))) if frames is None else list(frames)
     L = make_layout(problem, idx, sigma_px=cfg.corner_sigma_px, corrections=True,
-                    sigma_t=cfg.robot_sigma_translation_m, sigma_r=cfg.robot_sigma_rotation_rad,
+                    robot_sigma=RobotSigma(cfg.robot_sigma_translation_m,
+                                           cfg.robot_sigma_rotation_rad),
                     refine_intrinsics=free_intrinsics).with_(intrinsics=truth.hand_eye.intrinsics)
     he = truth.hand_eye
     theta = start_vector(L, he.T_mount_camera, he.T_mount_board, he.square_size,
                          truth.delta[idx])
+    ix = L.index
     with single_threaded():
         J = sparse_jacobian(L, theta)
         info = (J.T @ J).toarray()
         keep = np.ones(L.n_params, bool)
         if fix_square_size:
-            keep[12] = False
+            keep[ix.scale] = False
         C = np.zeros_like(info)
         C[np.ix_(keep, keep)] = np.linalg.inv(info[np.ix_(keep, keep)])
-    ng = 13 + L.n_intr
     x_name, y_name = problem.setup.transform_names
-    return CramerRaoBound(pose_bound(x_name, C[:6, :6], theta[3:6]),
-                          pose_bound(y_name, C[6:12, 6:12], theta[9:12]),
-                          float(np.sqrt(C[12, 12]) * L.s0), C[:ng, :ng])
+    cam, board, g = ix.camera, ix.board, ix.globals
+    return CramerRaoBound(pose_bound(x_name, C[cam, cam], theta[ix.camera_rotation]),
+                          pose_bound(y_name, C[board, board], theta[ix.board_rotation]),
+                          float(np.sqrt(C[ix.scale, ix.scale]) * L.s0), C[g, g])

@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from armcal.solver.state_index import StateIndex
+
 #: The arm's estimated level counts as "far above the preset" beyond this factor.
 ROBOT_FACTOR = 3.0
 #: |correlation| of the square size with a camera translation axis counted as strong.
@@ -23,8 +25,8 @@ INTRINSICS_Z = 2.0
 def _robot(result, sigma_limited: bool) -> list[str]:
     if result.robot_sigma_translation_m is None or result.robot_sigma_preset is None:
         return []
-    (pt, pr), et, er = result.robot_sigma_preset, result.robot_sigma_translation_m, \
-        result.robot_sigma_rotation_rad
+    pt, pr = result.robot_sigma_preset.translation_m, result.robot_sigma_preset.rotation_rad
+    et, er = result.robot_sigma_translation_m, result.robot_sigma_rotation_rad
     model = result.options.robot_model
     out = []
     if result.robot_sigma_estimated:
@@ -41,7 +43,7 @@ def _robot(result, sigma_limited: bool) -> list[str]:
         return out
     d = np.asarray(result.corrections_theta, float)
     if d.size:
-        z = np.abs(d) / np.array([et] * 3 + [er] * 3)
+        z = np.abs(d) / result.robot_sigma.per_axis()
         if z.max() > ROBOT_FACTOR:
             mm = np.linalg.norm(d[:, :3], axis=1).max() * 1e3
             deg = np.degrees(np.linalg.norm(d[:, 3:], axis=1).max())
@@ -60,9 +62,10 @@ def _square(result) -> list[str]:
     tol = priors.square_size_sigma_m / s0
     out = []
     shift = None
-    if C is not None and C[12, 12] > 0:
-        shift = C[0:3, 12] / C[12, 12] * (s - s0) * 1e3
-        corr = C[0:3, 12] / np.sqrt(np.maximum(np.diag(C)[0:3] * C[12, 12], 1e-300))
+    t, sc = StateIndex.camera_translation, StateIndex.scale
+    if C is not None and C[sc, sc] > 0:
+        shift = C[t, sc] / C[sc, sc] * (s - s0) * 1e3
+        corr = C[t, sc] / np.sqrt(np.maximum(np.diag(C)[t] * C[sc, sc], 1e-300))
         k = int(np.argmax(np.abs(corr)))
         if abs(corr[k]) > STRONG_CORRELATION:
             out.append(f"the square size and the camera's {'xyz'[k]} position are strongly "

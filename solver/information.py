@@ -20,8 +20,8 @@ from armcal.solver.cramer_rao import pose_bound
 from armcal.solver.handeye import HandEye
 from armcal.solver.problem import CalibrationProblem, Observation
 from armcal.solver.residuals import make_layout, sparse_jacobian, start_vector
-
-N_GLOBAL = 13
+from armcal.solver.robot_sigma import RobotSigma
+from armcal.solver.state_index import N_TRANSFORMS_AND_SCALE, StateIndex
 
 
 @dataclass(frozen=True)
@@ -43,18 +43,18 @@ def frame_information(model: HandEye, board: BoardSpec, T_base_tcp: np.ndarray,
     px = model.predict_corners(board, T_base_tcp, ids)
     ok = np.all(np.isfinite(px), axis=1)
     if ok.sum() < 4:
-        return np.zeros((N_GLOBAL, N_GLOBAL))
+        return np.zeros((N_TRANSFORMS_AND_SCALE, N_TRANSFORMS_AND_SCALE))
     obs = Observation("candidate", T_base_tcp, ids[ok], px[ok])
     nominal = replace(board, square_size=model.square_size)  # tag targets keep their layout
     problem = CalibrationProblem(model.setup, nominal, model.intrinsics, (obs,))
     L = make_layout(problem, [0], sigma_px=noise.corner_sigma_px, corrections=True,
-                    sigma_t=noise.robot_sigma_translation_m,
-                    sigma_r=noise.robot_sigma_rotation_rad)
+                    robot_sigma=RobotSigma(noise.robot_sigma_translation_m,
+                                           noise.robot_sigma_rotation_rad))
     theta = start_vector(L, model.T_mount_camera, model.T_mount_board, model.square_size)
     with single_threaded():
         J = sparse_jacobian(L, theta).toarray()
     info = J.T @ J
-    g, d = slice(0, N_GLOBAL), slice(N_GLOBAL, N_GLOBAL + 6)
+    g, d = L.index.globals, L.index.correction(0)
     return info[g, g] - info[g, d] @ np.linalg.solve(info[d, d], info[d, g])
 
 
@@ -72,16 +72,17 @@ class PredictedError:
 def predicted_error(model: HandEye, information: np.ndarray,
                     fix_square_size: bool = False) -> PredictedError:
     """Camera-side error predicted from a (13, 13) total information matrix (inf when singular)."""
-    keep = np.ones(N_GLOBAL, bool)
+    keep = np.ones(N_TRANSFORMS_AND_SCALE, bool)
     if fix_square_size:
-        keep[12] = False
+        keep[StateIndex.scale] = False
     sub = information[np.ix_(keep, keep)]
     if np.linalg.cond(sub) > 1e14:
         inf = np.full(3, np.inf)
         return PredictedError(np.inf, np.inf, inf, inf)
-    C = np.zeros((N_GLOBAL, N_GLOBAL))
+    C = np.zeros((N_TRANSFORMS_AND_SCALE, N_TRANSFORMS_AND_SCALE))
     C[np.ix_(keep, keep)] = np.linalg.inv(sub)
-    bound = pose_bound("camera", C[:6, :6], rotvec_of(model.T_mount_camera))
+    cam = StateIndex.camera
+    bound = pose_bound("camera", C[cam, cam], rotvec_of(model.T_mount_camera))
     return PredictedError(bound.position_rms_mm, bound.rotation_rms_deg, bound.position_std_mm,
                           bound.rotation_std_deg)
 

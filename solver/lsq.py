@@ -24,7 +24,7 @@ import numpy as np
 
 from armcal.solver.blas_threads import single_threaded
 from armcal.solver.lm import levenberg_marquardt
-from armcal.solver.residuals import N_GLOBAL, Layout, corner_errors_px, evaluate
+from armcal.solver.residuals import Layout, corner_errors_px, evaluate
 from armcal.solver.robot_error import delta_covariance_diagonal
 from armcal.solver.segments import blocks, frame_gram, row_slots, unblock
 
@@ -125,7 +125,8 @@ class _Reduced:
                  robust_prior: bool = False):
         self.L, self.theta, self.gidx, self.loss, self.c = layout, theta0.copy(), gidx, loss, c
         self.robust_prior = robust_prior and loss not in (None, "linear")
-        self.didx = np.arange(N_GLOBAL + layout.n_intr, layout.n_params)
+        corrections = layout.index.corrections
+        self.didx = np.arange(corrections.start, corrections.stop)
         F = layout.n_frames
         self.row_frame = np.repeat(layout.frame_index, 2)
         self.row_slots = row_slots(self.row_frame, F)
@@ -246,18 +247,16 @@ class _Direct:
         return J if self.rows is None else J[self.rows]
 
 
-K3_OFFSET = 8  # k3's place among the intrinsics parameters: fx fy cx cy k1 k2 p1 p2 k3
-
-
 def free_indices(layout: Layout, fix_square_size: bool, fix_k3: bool = False) -> np.ndarray:
     """Indices of the free global parameters in ``theta`` (13 [+ intrinsics], s optional;
     ``fix_k3`` holds the third radial coefficient when intrinsics are refined)."""
-    idx = np.arange(N_GLOBAL + layout.n_intr)
+    ix = layout.index
+    idx = np.arange(ix.n_global)
     keep = np.ones(idx.size, bool)
     if fix_square_size:
-        keep[12] = False
-    if fix_k3 and layout.n_intr > K3_OFFSET:
-        keep[N_GLOBAL + K3_OFFSET] = False
+        keep[ix.scale] = False
+    if fix_k3 and ix.k3 is not None:
+        keep[ix.k3] = False
     return idx[keep]
 
 

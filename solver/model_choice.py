@@ -81,7 +81,7 @@ def choose_pose_model(problem: CalibrationProblem, robust: CalibrationResult, fo
                            f"robot pose model: per-frame corrections (held out {a:.3f} px; with "
                            f"the poses as reported {b:.3f} px)")
     result = dataclasses.replace(
-        exact_result, arm_level=(robust.robot_sigma_translation_m, robust.robot_sigma_rotation_rad),
+        exact_result, arm_level=robust.robot_sigma,
         rejected_frames=robust.rejected_frames,
         pose_model={"chosen": "poses as reported", **record},
         warnings=exact_result.warnings + (

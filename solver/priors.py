@@ -24,6 +24,7 @@ import numpy as np
 
 from armcal.core.errors import InputError
 from armcal.solver.camera_model import Intrinsics
+from armcal.solver.state_index import StateIndex
 
 
 @dataclass(frozen=True)
@@ -111,25 +112,26 @@ class Priors:
 
 def global_prior_rows(priors: Priors | None, layout_intrinsics: Intrinsics, s0: float,
                       n_intr: int) -> tuple[np.ndarray, np.ndarray] | None:
-    """``(prior_mean, prior_sigma)`` of the 13 + ``n_intr`` global parameters in the units of
-    the parameter vector (:mod:`armcal.solver.residuals`: square size as a ratio to ``s0``,
-    intrinsics scaled by the layout's own focal lengths); None when there is no prior."""
+    """``(prior_mean, prior_sigma)``, each (``StateIndex(n_intr).n_global``,), of the global
+    parameters in the units of the parameter vector (:mod:`armcal.solver.state_index`: square
+    size as a ratio to ``s0``, intrinsics scaled by the layout's own focal lengths); None when
+    there is no prior."""
     if priors is None:
         return None
-    n = 13 + n_intr
-    mean = np.zeros(n)
-    sigma = np.full(n, np.inf)
+    ix = StateIndex(n_intr)
+    mean = np.zeros(ix.n_global)
+    sigma = np.full(ix.n_global, np.inf)
     if priors.square_size_sigma_m is not None:
-        mean[12] = priors.square_size_m / s0
-        sigma[12] = priors.square_size_sigma_m / s0
+        mean[ix.scale] = priors.square_size_m / s0
+        sigma[ix.scale] = priors.square_size_sigma_m / s0
     if n_intr and priors.intrinsics is not None:
         given, base = priors.intrinsics, layout_intrinsics
         fx0, fy0 = base.K[0, 0], base.K[1, 1]
         scale = np.concatenate([[fx0, fy0, fx0, fy0], np.ones(n_intr - 4)])
         values = np.concatenate([[given.K[0, 0], given.K[1, 1], given.K[0, 2], given.K[1, 2]],
                                  given.dist])
-        mean[13:] = values[:n_intr] / scale
-        sigma[13:] = np.asarray(priors.intrinsics_sigma)[:n_intr] / scale
+        mean[ix.intrinsics] = values[:n_intr] / scale
+        sigma[ix.intrinsics] = np.asarray(priors.intrinsics_sigma)[:n_intr] / scale
     if not np.any(np.isfinite(sigma)):
         return None
     return mean, sigma

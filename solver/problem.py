@@ -33,17 +33,17 @@ from armcal.core.transforms import check_rigid
 from armcal.solver.board import BoardSpec
 from armcal.solver.camera_model import Intrinsics
 from armcal.solver.priors import DEFAULT_ROBOT_MODEL, IntrinsicsPrior, robot_preset
+from armcal.solver.robot_sigma import RobotSigma
+from armcal.solver.state_index import StateIndex
 
 Cost = Literal["robust", "trimmed", "plain"]
 
 
 def parameter_names(setup: Setup) -> tuple[str, ...]:
     """The 13 parameter names for ``setup``: camera side, then board side (translation m,
-    rotation vector rad), then the square size (m): ``T_base_camera.tx`` ... ``square_size``."""
-    x_name, y_name = Setup(setup).transform_names
-    axes = ("tx", "ty", "tz", "rx", "ry", "rz")
-    return tuple(f"{x_name}.{a}" for a in axes) + tuple(f"{y_name}.{a}" for a in axes) + (
-        "square_size",)
+    rotation vector rad), then the square size (m): ``T_base_camera.tx`` ... ``square_size``
+    (:meth:`armcal.solver.state_index.StateIndex.names`)."""
+    return StateIndex().names(setup)
 
 
 @dataclass(frozen=True)
@@ -196,6 +196,11 @@ class SolveOptions:
         if self.square_size_tolerance is not None and not self.square_size_tolerance > 0:
             raise InputError("square_size_tolerance must be a positive fraction (0.01 = 1 %), "
                              f"got {self.square_size_tolerance}")
+
+    @property
+    def robot_sigma(self) -> RobotSigma:
+        """The starting robot pose sigmas (``robot_sigma_translation_m``, ``..._rotation_rad``)."""
+        return RobotSigma(self.robot_sigma_translation_m, self.robot_sigma_rotation_rad)
 
     def to_dict(self) -> dict:
         """Plain-Python mapping of the options (YAML-ready)."""

@@ -46,6 +46,7 @@ from armcal.solver.residuals import (
 from armcal.solver.result import CalibrationResult, RejectedFrame, RejectedPoint
 from armcal.solver.result_builder import build_result
 from armcal.solver.robot_error import estimate_robot_sigma
+from armcal.solver.robot_sigma import RobotSigma
 
 MIN_CORNERS = 6
 REJECTION_ROUNDS = 4     # rounds that may reject frames / corners (each then re-solved)
@@ -70,14 +71,15 @@ def make_priors(problem: CalibrationProblem, opt: SolveOptions) -> Priors:
     return Priors(s0, sigma_s)
 
 
-def build_layout(problem, frames, masks, opt: SolveOptions, sigma_px, sig, intr, corrections,
-                 priors: Priors | None, refine_intrinsics: bool | None = None) -> Layout:
+def build_layout(problem, frames, masks, opt: SolveOptions, sigma_px, robot_sigma: RobotSigma,
+                 intr, corrections, priors: Priors | None,
+                 refine_intrinsics: bool | None = None) -> Layout:
     """The residual layout of ``frames`` (observation indices; ``masks[i]`` the kept corners)
-    at camera model ``intr``, robot sigmas ``sig`` (m, rad), with or without corrections."""
+    at camera model ``intr``, robot pose sigmas ``robot_sigma``, with or without corrections."""
     refine = opt.refine_intrinsics if refine_intrinsics is None else refine_intrinsics
     L = make_layout(problem, frames, [masks[i] for i in frames], sigma_px=sigma_px,
                     refine_intrinsics=refine, corrections=corrections,
-                    sigma_t=sig[0], sigma_r=sig[1]).with_(intrinsics=intr)
+                    robot_sigma=robot_sigma).with_(intrinsics=intr)
     rows = global_prior_rows(priors, intr, L.s0, L.n_intr)
     return L if rows is None else L.with_(prior_mean=rows[0], prior_sigma=rows[1])
 
@@ -96,7 +98,7 @@ class _Run:
         self.rej_points: list[RejectedPoint] = []
         self.outlier_stats: list = []
         self.sigma_px = opt.corner_sigma_px or max(guess.corner_sigma_px, 1e-3)
-        self.sig = (opt.robot_sigma_translation_m, opt.robot_sigma_rotation_rad)
+        self.robot_sigma = opt.robot_sigma
         self.X, self.Y = guess.T_mount_camera, guess.T_mount_board
         self.s, self.intr = guess.square_size, problem.intrinsics
         self.delta = {i: np.zeros(6) for i in self.frames}
@@ -108,7 +110,7 @@ class _Run:
 
     def layout(self, corrections: bool) -> Layout:
         return build_layout(self.problem, self.frames, self.masks, self.opt, self.sigma_px,
-                            self.sig, self.intr, corrections, self.priors, self.free_intr)
+                            self.robot_sigma, self.intr, corrections, self.priors, self.free_intr)
 
     def gidx(self, L: Layout) -> np.ndarray:
         return free_indices(L, self.opt.fix_square_size, not self.opt.refine_k3)
@@ -122,7 +124,7 @@ class _Run:
                 robust_prior=self.robust_prior and corrections, tol=self.tol)
         self.nfev, self.iters = self.nfev + f.nfev, self.iters + f.iterations
         self.X, self.Y = transforms_of(f.theta)
-        self.s = float(f.theta[12] * L.s0)
+        self.s = float(f.theta[L.index.scale] * L.s0)
         self.intr = intrinsics_of(L, f.theta)
         if corrections:
             self.delta.update(zip(self.frames, corrections_of(L, f.theta), strict=True))
@@ -130,15 +132,14 @@ class _Run:
 
     def estimate_sigma(self, L: Layout, f: Fit, robust: bool) -> bool:
         """Re-estimate the robot sigmas from fit ``f``; True when they changed (> 3 %)."""
-        off = 13 + L.n_intr
-        d_prime = f.theta[off:].reshape(-1, 6)
-        est = estimate_robot_sigma(d_prime, f.delta_cov_diag, L.sigma_t, L.sigma_r,
-                                   self.opt.robot_sigma_translation_m,
-                                   self.opt.robot_sigma_rotation_rad, robust=robust)
+        d_prime = f.theta[L.index.corrections].reshape(-1, 6)
+        est = estimate_robot_sigma(d_prime, f.delta_cov_diag, L.robot_sigma,
+                                   self.opt.robot_sigma, robust=robust)
         self.sigma_limited = est.limited
-        new = (est.translation_m, est.rotation_rad)
-        changed = not np.allclose(new, self.sig, rtol=0.03)
-        self.sig = new
+        old, new = self.robot_sigma, est.sigma
+        changed = not np.allclose((new.translation_m, new.rotation_rad),
+                                  (old.translation_m, old.rotation_rad), rtol=0.03)
+        self.robot_sigma = new
         return changed
 
     def settle_sigma(self, L: Layout, f: Fit, robust: bool) -> tuple[Layout, Fit]:

@@ -21,6 +21,7 @@ from armcal.core.frames import tool_pose
 from armcal.core.transforms import invert_T, rotvec_of
 from armcal.solver.residuals import Layout, transforms_of
 from armcal.solver.result import RejectedFrame, RejectedPoint
+from armcal.solver.state_index import StateIndex
 
 
 def frame_stats(L: Layout, r: np.ndarray):
@@ -54,7 +55,7 @@ def pose_scores(L: Layout, theta: np.ndarray, cov_diag: np.ndarray | None) -> np
     zeros without corrections)."""
     if not L.corrections or cov_diag is None:
         return np.zeros(L.n_frames)
-    d = theta[13 + L.n_intr:].reshape(-1, 6)
+    d = theta[L.index.corrections].reshape(-1, 6)
     red = np.clip(1.0 - cov_diag, 1e-6, 1.0)
     return np.sqrt((d ** 2).sum(axis=1) / red.sum(axis=1))
 
@@ -108,7 +109,7 @@ def pose_disagreement(problem, theta, guess, i: int) -> tuple[float, float]:
     X, Y = transforms_of(theta)
     o = problem.observations[i]
     T_cb = guess.T_camera_board[o.frame_id].copy()
-    T_cb[:3, 3] *= theta[12]                 # PnP used the nominal square size
+    T_cb[:3, 3] *= theta[StateIndex.scale]   # PnP used the nominal square size
     E = invert_T(o.T_base_tcp) @ tool_pose(problem.setup, X, T_cb, Y)
     return float(np.linalg.norm(E[:3, 3]) * 1e3), float(np.rad2deg(np.linalg.norm(rotvec_of(E))))
 

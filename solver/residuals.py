@@ -1,6 +1,7 @@
 """Vectorised reprojection residuals and their analytic, sparse Jacobian.
 
-The parameter vector ``theta`` (all float64) is laid out as::
+The parameter vector ``theta`` (all float64) is laid out as (named positions:
+:class:`armcal.solver.state_index.StateIndex`, ``Layout.index``)::
 
     [ x (6) | y (6) | s_ratio (1) | intrinsics (n_intr, optional) | delta' (6 F, optional) ]
 
@@ -35,9 +36,9 @@ from armcal.core.rotations import hat
 from armcal.core.transforms import invert_T, make_T
 from armcal.solver.camera_model import Intrinsics
 from armcal.solver.problem import CalibrationProblem
+from armcal.solver.robot_sigma import RobotSigma
 from armcal.solver.segments import blocks, row_slots, unblock
-
-N_GLOBAL = 13
+from armcal.solver.state_index import StateIndex
 
 
 def right_jacobian(r: np.ndarray) -> np.ndarray:
@@ -79,8 +80,8 @@ class Layout:
         refine_intrinsics: intrinsics are parameters.
         corrections: per-frame robot pose corrections are parameters.
         sigma_px: corner noise per coordinate (px).
-        sigma_t, sigma_r: robot pose prior sigmas (m, rad).
-        prior_mean, prior_sigma: (13 + n_intr,) Gaussian priors on the global parameters in
+        robot_sigma: robot pose prior sigmas (m, rad per axis).
+        prior_mean, prior_sigma: (index.n_global,) Gaussian priors on the global parameters in
             ``theta`` units (``s_ratio``, scaled intrinsics); ``inf`` sigma = no prior; None:
             no priors at all.
     """
@@ -98,8 +99,7 @@ class Layout:
     refine_intrinsics: bool = False
     corrections: bool = False
     sigma_px: float = 1.0
-    sigma_t: float = 5e-5
-    sigma_r: float = 1.7e-4
+    robot_sigma: RobotSigma = RobotSigma(5e-5, 1.7e-4)
     prior_mean: np.ndarray | None = None
     prior_sigma: np.ndarray | None = None
 
@@ -108,8 +108,7 @@ class Layout:
         """Indices of the global parameters that carry a prior row (in row order)."""
         if self.prior_sigma is None:
             return np.zeros(0, dtype=int)
-        n = N_GLOBAL + self.n_intr
-        return np.flatnonzero(np.isfinite(np.asarray(self.prior_sigma)[:n]))
+        return np.flatnonzero(np.isfinite(np.asarray(self.prior_sigma)[self.index.globals]))
 
     @property
     def n_frames(self) -> int:
@@ -136,9 +135,14 @@ class Layout:
     def n_intr(self) -> int:
         return 4 + self.intrinsics.dist.size if self.refine_intrinsics else 0
 
+    @cached_property
+    def index(self) -> StateIndex:
+        """Where each unknown sits in ``theta``."""
+        return StateIndex(self.n_intr, self.n_frames if self.corrections else 0)
+
     @property
     def n_params(self) -> int:
-        return N_GLOBAL + self.n_intr + (6 * self.n_frames if self.corrections else 0)
+        return self.index.n_params
 
     @property
     def n_residuals(self) -> int:
@@ -200,7 +204,7 @@ def intrinsics_of(layout: Layout, theta: np.ndarray) -> Intrinsics:
     intr = layout.intrinsics
     if not layout.refine_intrinsics:
         return intr
-    q = theta[N_GLOBAL:N_GLOBAL + layout.n_intr]
+    q = theta[layout.index.intrinsics]
     fx0, fy0 = intr.K[0, 0], intr.K[1, 1]
     K = np.array([[q[0] * fx0, 0.0, q[2] * fx0], [0.0, q[1] * fy0, q[3] * fy0], [0, 0, 1.0]])
     return Intrinsics(intr.width, intr.height, K, q[4:].copy())
@@ -210,15 +214,14 @@ def corrections_of(layout: Layout, theta: np.ndarray) -> np.ndarray:
     """(F, 6) robot pose corrections ``(rho m, phi rad)`` held in ``theta`` (zeros if none)."""
     if not layout.corrections:
         return np.zeros((layout.n_frames, 6))
-    off = N_GLOBAL + layout.n_intr
-    sig = np.array([layout.sigma_t] * 3 + [layout.sigma_r] * 3)
-    return theta[off:off + 6 * layout.n_frames].reshape(-1, 6) * sig
+    return theta[layout.index.corrections].reshape(-1, 6) * layout.robot_sigma.per_axis()
 
 
 def transforms_of(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(X, Y) as (4, 4) from the first 12 entries of ``theta``."""
-    X = make_T(rotmats(theta[3:6])[0], theta[0:3])
-    Y = make_T(rotmats(theta[9:12])[0], theta[6:9])
+    """(X, Y) as (4, 4) from the ``camera`` and ``board`` entries of ``theta``."""
+    ix = StateIndex
+    X = make_T(rotmats(theta[ix.camera_rotation])[0], theta[ix.camera_translation])
+    Y = make_T(rotmats(theta[ix.board_rotation])[0], theta[ix.board_translation])
     return X, Y
 
 
@@ -276,15 +279,15 @@ def _by_frame(layout: Layout, A: np.ndarray, M: np.ndarray) -> np.ndarray:
 
 def evaluate(layout: Layout, theta: np.ndarray, jacobian: bool | str = False):
     """Residuals (n_residuals,) and, if asked, the Jacobian's dense blocks of the corner rows:
-    ``D_global`` (2P, 13 + n_intr) and ``D_delta`` (2P, 6) (the corner rows' derivatives with
+    ``D_global`` (2P, index.n_global) and ``D_delta`` (2P, 6) (the corner rows' derivatives with
     respect to their own frame's six ``delta'``; None without corrections). The prior rows'
     Jacobian is the identity on the ``delta'`` columns. ``jacobian="delta"`` computes only
     ``D_delta`` (``D_global`` is None)."""
     theta = np.asarray(theta, dtype=float)
-    fi = layout.frame_index
-    R_X, R_Y = rotmats(theta[3:6])[0], rotmats(theta[9:12])[0]
-    t_X, t_Y = theta[0:3], theta[6:9]
-    s = theta[12] * layout.s0
+    fi, ix = layout.frame_index, layout.index
+    R_X, R_Y = rotmats(theta[ix.camera_rotation])[0], rotmats(theta[ix.board_rotation])[0]
+    t_X, t_Y = theta[ix.camera_translation], theta[ix.board_translation]
+    s = theta[ix.scale] * layout.s0
     delta = corrections_of(layout, theta)
     R_A, t_A, R_E = robot_chain(layout, delta)
     intr = intrinsics_of(layout, theta)
@@ -297,7 +300,7 @@ def evaluate(layout: Layout, theta: np.ndarray, jacobian: bool | str = False):
     r_corner = ((pix.reshape(-1, 2) - layout.obs_px) / layout.sigma_px).ravel()
     r = r_corner
     if layout.corrections:
-        r = np.concatenate([r_corner, theta[N_GLOBAL + layout.n_intr:]])
+        r = np.concatenate([r_corner, theta[ix.corrections]])
     if layout.prior_index.size:
         r = np.concatenate([r, layout.prior_rows(theta)])
     if not jacobian:
@@ -318,15 +321,16 @@ def evaluate(layout: Layout, theta: np.ndarray, jacobian: bool | str = False):
         else:
             d_rho = -_by_frame(layout, J_mid, np.swapaxes(R_E, 1, 2))
             d_phi = _by_frame(layout, _cross(J_mid, q_mid), Jr_E)
-        D_delta = np.concatenate([d_rho * layout.sigma_t, d_phi * layout.sigma_r],
+        sig = layout.robot_sigma
+        D_delta = np.concatenate([d_rho * sig.translation_m, d_phi * sig.rotation_rad],
                                  axis=2).reshape(2 * P, 6)
     if jacobian == "delta":
         return r, None, D_delta
     J_b = _times(J_Y, R_Y)                                # d pixel / d (board point)
     cols = [-J_mid,                                                        # t_X
-            _times(_cross(Jp, p), right_jacobian(theta[3:6])),             # r_X
+            _times(_cross(Jp, p), right_jacobian(theta[ix.camera_rotation])),  # r_X
             J_Y,                                                           # t_Y
-            -_times(_cross(J_b, v), right_jacobian(theta[9:12])),          # r_Y
+            -_times(_cross(J_b, v), right_jacobian(theta[ix.board_rotation])),  # r_Y
             np.einsum("pij,pj->pi", J_b, layout.grid)[:, :, None] * layout.s0]   # s ratio
     if layout.refine_intrinsics:
         fx0, fy0 = layout.intrinsics.K[0, 0], layout.intrinsics.K[1, 1]
@@ -341,7 +345,7 @@ def sparse_jacobian(layout: Layout, theta: np.ndarray) -> sp.csr_matrix:
     _, D_global, D_delta = evaluate(layout, theta, jacobian=True)
     data = D_global if D_delta is None else np.concatenate([D_global, D_delta], axis=1)
     P, F = layout.n_points, layout.n_frames
-    ng = N_GLOBAL + layout.n_intr
+    ng = layout.index.n_global
     k = data.shape[1]
     idx = np.broadcast_to(np.arange(ng), (2 * P, ng))
     if layout.corrections:
@@ -371,8 +375,7 @@ def start_vector(layout: Layout, X: np.ndarray, Y: np.ndarray, s: float,
         parts.append(intrinsics_params(layout.intrinsics))
     if layout.corrections:
         d = np.zeros((layout.n_frames, 6)) if delta is None else np.asarray(delta, float)
-        sig = np.array([layout.sigma_t] * 3 + [layout.sigma_r] * 3)
-        parts.append((d / sig).ravel())
+        parts.append((d / layout.robot_sigma.per_axis()).ravel())
     return np.concatenate([np.asarray(q, dtype=float).ravel() for q in parts])
 
 

@@ -13,6 +13,7 @@ from armcal.solver.handeye import HandEye
 from armcal.solver.observability import ObservabilityReport
 from armcal.solver.priors import Priors
 from armcal.solver.problem import SolveOptions
+from armcal.solver.robot_sigma import RobotSigma
 
 if TYPE_CHECKING:
     from armcal.solver.initial_guess import InitialGuess
@@ -62,8 +63,10 @@ class CalibrationResult:
         corner_sigma_px: corner noise (px per coordinate) used to weight the corners.
         corner_sigma_posterior_px: the same estimated from the final residuals.
         robot_sigma_translation_m, robot_sigma_rotation_rad: robot pose sigmas used (None when
-            robot poses are taken as exact).
-        parameters: (n,) solved parameters in ``parameter_names`` order (13 + intrinsics).
+            robot poses are taken as exact; ``robot_sigma`` gives them as one value).
+        parameters: (n,) solved parameters in ``parameter_names`` order: the global positions
+            of :class:`~armcal.solver.state_index.StateIndex` (camera, board, square size (m),
+            then the intrinsics (px, dist) when refined).
         parameter_names: names, e.g. ``T_base_camera.tx``; rotations are rotation vectors (rad).
         covariance: (n, n) covariance of ``parameters`` from the Jacobian at the solution (robot
             pose corrections marginalised, scaled by the a-posteriori variance factor), or None.
@@ -77,7 +80,7 @@ class CalibrationResult:
         warnings: findings a user must see (arm error far above its preset, a square size
             pulled beyond its tolerance, strongly correlated scale, intrinsics moved by the
             data, ...), one line each.
-        robot_sigma_preset: the arm preset's (translation m, rotation rad), the starting point.
+        robot_sigma_preset: the starting robot pose sigmas (the arm preset's unless given).
         robot_sigma_estimated: the robot sigmas were estimated from the data.
         rms_reported_px: RMS corner distance (px) over every corner of the used frames with
             the robot poses as reported (no corrections, nothing rejected): what a new frame of
@@ -88,9 +91,9 @@ class CalibrationResult:
         intrinsics_given: the intrinsics the problem came with (before any refinement).
         tcp_centre_m: (3,) mean reported tool position of the used frames in the base frame, m
             (where the arm worked: the pivot of its common-mode error).
-        arm_level: (translation m, rotation rad) per-axis pose error of the arm estimated by the
-            pose-correction model, kept for the error bars' floor by a solution that takes the
-            poses as exact (armcal.solver.model_choice); None otherwise.
+        arm_level: per-axis pose error of the arm estimated by the pose-correction model, kept
+            for the error bars' floor by a solution that takes the poses as exact
+            (armcal.solver.model_choice); None otherwise.
         pose_model: how the robot poses were modelled, when it was chosen by
             cross-validation: ``{"chosen": "pose corrections" | "poses as reported",
             "held_out_corrections_px": ..., "held_out_reported_px": ...}``; None: not compared.
@@ -129,7 +132,7 @@ class CalibrationResult:
     point_masks: tuple[np.ndarray, ...]
     corrections_theta: np.ndarray
     warnings: tuple[str, ...] = ()
-    robot_sigma_preset: tuple[float, float] | None = None
+    robot_sigma_preset: RobotSigma | None = None
     robot_sigma_estimated: bool = False
     rms_reported_px: float | None = None
     n_corners_used: int = 0
@@ -139,10 +142,17 @@ class CalibrationResult:
     priors: Priors | None = None
     intrinsics_given: Intrinsics | None = None
     tcp_centre_m: np.ndarray | None = None
-    arm_level: tuple[float, float] | None = None
+    arm_level: RobotSigma | None = None
     pose_model: dict | None = None
     initial_guess: InitialGuess | None = field(default=None, repr=False, compare=False)
 
     @property
     def setup(self) -> Setup:
         return self.hand_eye.setup
+
+    @property
+    def robot_sigma(self) -> RobotSigma | None:
+        """The robot pose sigmas used, None when the robot poses were taken as exact."""
+        if self.robot_sigma_translation_m is None:
+            return None
+        return RobotSigma(self.robot_sigma_translation_m, self.robot_sigma_rotation_rad)

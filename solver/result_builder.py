@@ -10,10 +10,8 @@ from armcal.core.errors import DegenerateDataError
 from armcal.solver.handeye import HandEye
 from armcal.solver.lsq import free_indices
 from armcal.solver.observability import information_report
-from armcal.solver.problem import parameter_names
 from armcal.solver.rejection import frame_stats
 from armcal.solver.residuals import (
-    N_GLOBAL,
     corrections_of,
     evaluate,
     intrinsics_of,
@@ -22,16 +20,13 @@ from armcal.solver.residuals import (
 )
 from armcal.solver.result import CalibrationResult
 
-DIST_NAMES = ("k1", "k2", "p1", "p2", "k3", "k4", "k5", "k6", "s1", "s2", "s3", "s4", "tau_x",
-              "tau_y")
-
 
 def _reported_pose_rms(problem, frames, theta, L) -> float:
     """RMS corner distance (px) over every corner of ``frames`` with the robot poses as
     reported (no corrections, nothing rejected), at the solution ``theta``."""
     plain = make_layout(problem, frames).with_(intrinsics=intrinsics_of(L, theta),
                                                refine_intrinsics=False)
-    r = evaluate(plain, theta[:N_GLOBAL])[:2 * plain.n_points].reshape(-1, 2)
+    r = evaluate(plain, theta[plain.index.globals])[:2 * plain.n_points].reshape(-1, 2)
     return float(np.sqrt(np.mean(np.sum(r ** 2, axis=1))))
 
 
@@ -39,28 +34,26 @@ def build_result(problem, opt, guess, L, f, rows, run, base_report) -> Calibrati
     """The result of fit ``f`` on layout ``L`` (``rows``: the trimmed cost's kept corner rows;
     ``run``: the solve's frames, masks, rejections, sigmas and priors)."""
     r = evaluate(L, f.theta)
-    P, F = L.n_points, L.n_frames
+    P, ix = L.n_points, L.index
     _, rms_px, _ = frame_stats(L, r)
     X, Y = transforms_of(f.theta)
-    s = float(f.theta[12] * L.s0)
+    s = float(f.theta[ix.scale] * L.s0)
     intr = intrinsics_of(L, f.theta)
     delta = corrections_of(L, f.theta)
     gidx = free_indices(L, opt.fix_square_size, not opt.refine_k3)
-    names13 = parameter_names(problem.setup)
-    dist_names = DIST_NAMES[:intr.dist.size]
-    names = names13 + (("fx", "fy", "cx", "cy") + dist_names if L.refine_intrinsics else ())
-    params = np.concatenate([f.theta[:12], [s]])
+    names = ix.names(problem.setup)
+    params = np.concatenate([f.theta[ix.transforms], [s]])
     if L.refine_intrinsics:
         params = np.concatenate([params, [intr.K[0, 0], intr.K[1, 1], intr.K[0, 2],
                                           intr.K[1, 2]], intr.dist])
-    scale = np.ones(len(names))
-    scale[12] = L.s0
+    scale = np.ones(len(names))          # theta units -> parameters' units (m, px)
+    scale[ix.scale] = L.s0
     if L.refine_intrinsics:
         K0 = L.intrinsics.K
-        scale[13:17] = [K0[0, 0], K0[1, 1], K0[0, 0], K0[1, 1]]
+        fx = ix.intrinsics.start                                  # fx fy cx cy
+        scale[fx:fx + 4] = [K0[0, 0], K0[1, 1], K0[0, 0], K0[1, 1]]
     rc = r[:2 * P] if rows is None else r[rows]
-    n_delta = 6 * F if L.corrections else 0
-    r_prior = r[2 * P + n_delta:]
+    r_prior = r[2 * P + 6 * ix.n_frames:]
     dof = rc.size + r_prior.size - gidx.size
     corner_post = float(np.sqrt(np.sum(rc**2) / max(rc.size - gidx.size, 1)) * run.sigma_px)
     J = f.jacobian
@@ -88,7 +81,7 @@ def build_result(problem, opt, guess, L, f, rows, run, base_report) -> Calibrati
     masks = run.masks
     n_total = int(sum(problem.observations[i].corner_ids.size for i in frames))
     n_used = int(rows.size // 2) if rows is not None else int(P)
-    preset = (opt.robot_sigma_translation_m, opt.robot_sigma_rotation_rad)
+    sigma = run.robot_sigma
     return CalibrationResult(
         hand_eye=HandEye(problem.setup, X, Y, s, intr), converged=f.converged,
         message=f.message, cost=opt.cost, initial_cost=f.initial_cost,
@@ -100,12 +93,12 @@ def build_result(problem, opt, guess, L, f, rows, run, base_report) -> Calibrati
         rejected_points=tuple(run.rej_points),
         pose_corrections={fid: delta[k] for k, fid in enumerate(fids)},
         corner_sigma_px=float(run.sigma_px), corner_sigma_posterior_px=corner_post,
-        robot_sigma_translation_m=run.sig[0] if L.corrections else None,
-        robot_sigma_rotation_rad=run.sig[1] if L.corrections else None,
+        robot_sigma_translation_m=sigma.translation_m if L.corrections else None,
+        robot_sigma_rotation_rad=sigma.rotation_rad if L.corrections else None,
         parameters=params, parameter_names=names, covariance=cov, covariance_note=note,
         observability=report, initial_method=guess.method, options=opt,
         frame_indices=tuple(frames), point_masks=tuple(masks[i].copy() for i in frames),
-        corrections_theta=np.asarray(delta), robot_sigma_preset=preset if L.corrections
+        corrections_theta=np.asarray(delta), robot_sigma_preset=opt.robot_sigma if L.corrections
         else None, robot_sigma_estimated=bool(opt.estimate_robot_sigma and L.corrections),
         rms_reported_px=_reported_pose_rms(problem, frames, f.theta, L),
         n_corners_used=n_used, n_corners_total=n_total, priors=run.priors,

@@ -18,6 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from armcal.solver.robot_sigma import RobotSigma
+
 #: Median of chi-square(3) / 3: the robust estimate's consistency factor for three components.
 _MEDIAN_CHI2_3 = 0.7887
 #: Pseudo-observations of the preset (log-space blend): weighs in only when the data say little.
@@ -32,15 +34,14 @@ class RobotSigmaEstimate:
     """Estimated per-axis robot pose sigmas and how well the data determined them.
 
     Attributes:
-        translation_m, rotation_rad: the estimate (blended with the preset by redundancy).
+        sigma: the estimate (blended with the preset by redundancy).
         redundancy_translation, redundancy_rotation: sum of the redundancy numbers behind each
             (about 3 per frame when the data fully determine the corrections).
         robust: the median form (before outlier rejection) was used.
         limited: the estimate hit the sanity range (SANITY_FACTOR around the preset).
     """
 
-    translation_m: float
-    rotation_rad: float
+    sigma: RobotSigma
     redundancy_translation: float
     redundancy_rotation: float
     robust: bool
@@ -63,22 +64,21 @@ def delta_covariance_diagonal(H: np.ndarray, B: np.ndarray, S: np.ndarray) -> np
     return np.einsum("fkk->fk", Hinv) + extra
 
 
-def estimate_robot_sigma(delta_prime: np.ndarray, cov_diag: np.ndarray, sigma_t: float,
-                         sigma_r: float, preset_t: float, preset_r: float, *,
-                         robust: bool) -> RobotSigmaEstimate:
+def estimate_robot_sigma(delta_prime: np.ndarray, cov_diag: np.ndarray, current: RobotSigma,
+                         preset: RobotSigma, *, robust: bool) -> RobotSigmaEstimate:
     """Variance-component estimate of the robot pose sigmas.
 
     Args:
-        delta_prime: (F, 6) corrections in units of the current sigmas (``sigma_t``,
-            ``sigma_r``).
+        delta_prime: (F, 6) corrections in units of the ``current`` sigmas.
         cov_diag: (F, 6) :func:`delta_covariance_diagonal` at the fit.
-        preset_t, preset_r: the arm preset's sigmas (m, rad), blended in by redundancy.
+        preset: the arm preset's sigmas, blended in by redundancy.
         robust: median over frames (before rejection) instead of the pooled sum.
     """
     d2 = np.asarray(delta_prime, float) ** 2
     red = np.clip(1.0 - np.asarray(cov_diag, float), 1e-6, 1.0)
     out, reds, limited = [], [], False
-    for sl, sigma, preset in ((slice(0, 3), sigma_t, preset_t), (slice(3, 6), sigma_r, preset_r)):
+    for sl, sigma, axis_preset in ((slice(0, 3), current.translation_m, preset.translation_m),
+                                   (slice(3, 6), current.rotation_rad, preset.rotation_rad)):
         ssq, r = d2[:, sl].sum(axis=1), red[:, sl].sum(axis=1)
         if robust:
             ratio = float(np.median(ssq / r)) / _MEDIAN_CHI2_3
@@ -86,10 +86,10 @@ def estimate_robot_sigma(delta_prime: np.ndarray, cov_diag: np.ndarray, sigma_t:
             ratio = float(ssq.sum() / r.sum())
         est = sigma * np.sqrt(max(ratio, 1e-12))
         R = float(r.sum())
-        blended = float(np.exp((PRESET_WEIGHT * np.log(preset) + R * np.log(est))
+        blended = float(np.exp((PRESET_WEIGHT * np.log(axis_preset) + R * np.log(est))
                                / (PRESET_WEIGHT + R)))
-        lo, hi = preset / SANITY_FACTOR, preset * SANITY_FACTOR
+        lo, hi = axis_preset / SANITY_FACTOR, axis_preset * SANITY_FACTOR
         limited |= not lo <= blended <= hi
         out.append(float(np.clip(blended, lo, hi)))
         reds.append(R)
-    return RobotSigmaEstimate(out[0], out[1], reds[0], reds[1], robust, limited)
+    return RobotSigmaEstimate(RobotSigma(out[0], out[1]), reds[0], reds[1], robust, limited)

@@ -28,13 +28,14 @@ from armcal.core.frames import Setup
 from armcal.core.workers import exit_with_parent
 from armcal.solver.arm_floor import floor_covariance, parent_frame_of
 from armcal.solver.arm_floor import floor_of as _floor_of
-from armcal.solver.bootstrap_linear import one_step_resamples
+from armcal.solver.bootstrap_linear import UNUSED_ROBOT_SIGMA, one_step_resamples
 from armcal.solver.lsq import fit, fit_trimmed, free_indices
 from armcal.solver.observability import check_problem
 from armcal.solver.problem import CalibrationProblem
 from armcal.solver.refine import build_layout
 from armcal.solver.residuals import left_jacobian, start_vector
 from armcal.solver.result import CalibrationResult
+from armcal.solver.state_index import N_TRANSFORMS_AND_SCALE, StateIndex
 
 BOOTSTRAP_MEASURES = ("bootstrap over whole frames: sampling error from corner noise and the "
                       "arm's pose errors (frames resampled with replacement, each re-solved with "
@@ -156,28 +157,30 @@ def _summarise(method, measures, setup, params13, samples13, cov_param, n_mc, rn
     """Build :class:`Uncertainty` from (13,) params and either (B, 13) samples (bootstrap) or
     a (13, 13) parameter covariance (jacobian); the arm's common-mode ``floor`` (m, rad per
     axis) is added to both transforms (:func:`armcal.solver.arm_floor.floor_covariance`)."""
+    rotations = (StateIndex.camera_rotation, StateIndex.board_rotation)
     if samples13 is not None:
         s = samples13.copy()
-        s[:, 3:6] = _unwrap(s[:, 3:6], params13[3:6])
-        s[:, 9:12] = _unwrap(s[:, 9:12], params13[9:12])
+        for sl in rotations:
+            s[:, sl] = _unwrap(s[:, sl], params13[sl])
         pert = s - params13
-        for sl, ref in ((slice(3, 6), params13[3:6]), (slice(9, 12), params13[9:12])):
-            R0 = Rotation.from_rotvec(ref)
+        for sl in rotations:
+            R0 = Rotation.from_rotvec(params13[sl])
             pert[:, sl] = (Rotation.from_rotvec(s[:, sl]) * R0.inv()).as_rotvec()
         core = _core(pert)
         kw["n_outlying"] = int(np.sum(~core))
         cov_param = np.cov(s[core], rowvar=False, ddof=1)
         cov_axes = np.cov(pert[core], rowvar=False, ddof=1)
     else:
-        M = np.eye(13)
-        M[3:6, 3:6] = left_jacobian(params13[3:6])
-        M[9:12, 9:12] = left_jacobian(params13[9:12])
+        M = np.eye(N_TRANSFORMS_AND_SCALE)
+        for sl in rotations:
+            M[sl, sl] = left_jacobian(params13[sl])
         cov_axes = M @ cov_param @ M.T
     if floor is not None:
         add = floor_covariance(params13, setup, floor, tcp_centre)
         cov_axes, cov_param = cov_axes + add, cov_param + add
     out = {}
-    for name, sl in zip(Setup(setup).transform_names, (slice(0, 6), slice(6, 12)), strict=True):
+    for name, sl in zip(Setup(setup).transform_names, (StateIndex.camera, StateIndex.board),
+                        strict=True):
         d = np.sqrt(np.maximum(np.diag(cov_axes)[sl], 0.0))
         mc = monte_carlo_matrix_std(params13[sl], cov_param[sl, sl], n_mc, rng)
         out[name] = AxisStd(d[:3] * 1e3, np.rad2deg(d[3:]), parent_frame_of(name), mc)
@@ -190,9 +193,9 @@ def jacobian_uncertainty(result: CalibrationResult, n_monte_carlo: int = 4000,
     """Per-axis stds from ``result.covariance`` (the Jacobian at the solution)."""
     if result.covariance is None:
         raise ArmcalError(f"no covariance in the result: {result.covariance_note}")
-    floor = _floor_of(result)
+    floor, ts = _floor_of(result), StateIndex.transforms_and_scale
     return _summarise("jacobian", _measures(JACOBIAN_MEASURES, floor, result.cost), result.setup,
-                      result.parameters[:13], None, result.covariance[:13, :13], n_monte_carlo,
+                      result.parameters[ts], None, result.covariance[ts, ts], n_monte_carlo,
                       np.random.default_rng(seed), floor=floor,
                       tcp_centre=result.tcp_centre_m, seed=seed)
 
@@ -224,10 +227,10 @@ def resolve_resample(problem: CalibrationProblem, result: CalibrationResult,
         return None
     masks = {result.frame_indices[k]: result.point_masks[k] for k in set(sample.tolist())}
     robust = opt.cost == "robust"
-    sig = (result.robot_sigma_translation_m or 1.0, result.robot_sigma_rotation_rad or 1.0)
     he = result.hand_eye
-    L = build_layout(problem, frames, masks, opt, result.corner_sigma_px, sig, he.intrinsics,
-                     robust, result.priors, result.intrinsics_refined)
+    L = build_layout(problem, frames, masks, opt, result.corner_sigma_px,
+                     result.robot_sigma or UNUSED_ROBOT_SIGMA, he.intrinsics, robust,
+                     result.priors, result.intrinsics_refined)
     theta0 = start_vector(L, he.T_mount_camera, he.T_mount_board, he.square_size,
                           result.corrections_theta[np.asarray(sample)] if robust else None)
     free = free_indices(L, opt.fix_square_size, not opt.refine_k3)
@@ -236,10 +239,11 @@ def resolve_resample(problem: CalibrationProblem, result: CalibrationResult,
     else:
         f = fit(L, theta0, free, opt.loss if robust else None, opt.loss_scale, opt.max_nfev,
                 jacobian=False, tol=1e-8)   # changes the answer by ~1e-7 mm, 1e-6 of its std
-    if not np.all(np.isfinite(f.theta[:13])):
+    ix = StateIndex
+    if not np.all(np.isfinite(f.theta[ix.transforms_and_scale])):
         return None
-    out = f.theta[:13].copy()
-    out[12] *= L.s0
+    out = f.theta[ix.transforms_and_scale].copy()
+    out[ix.scale] *= L.s0
     return out
 
 
@@ -301,7 +305,8 @@ def bootstrap(problem: CalibrationProblem, result: CalibrationResult, n_resample
         # error bars from the solvable minority of resamples would be biased low
         raise ArmcalError(f"bootstrap failed: only {good.shape[0]} of {n_resamples} resamples "
                           "could be solved (at least half are needed)")
-    params = np.concatenate([result.parameters[:12], [result.hand_eye.square_size]])
+    params = np.concatenate([result.parameters[StateIndex.transforms],
+                             [result.hand_eye.square_size]])
     floor = _floor_of(result)
     base = BOOTSTRAP_MEASURES if not one_step else BOOTSTRAP_MEASURES.replace(
         "each re-solved", "each solved by one Gauss-Newton step from the solution")

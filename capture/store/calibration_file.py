@@ -83,8 +83,8 @@ def _robot_error(result: CalibrationResult, unc: Uncertainty | None) -> RobotErr
     floor = unc.floor if unc is not None and unc.floor is not None else (0.0, 0.0)
     d = np.asarray(result.corrections_theta, float).reshape(-1, 6)
     return RobotErrorRecord(
-        result.options.robot_model, result.robot_sigma_preset[0] * 1e3,
-        float(np.degrees(result.robot_sigma_preset[1])), result.robot_sigma_estimated,
+        result.options.robot_model, result.robot_sigma_preset.translation_m * 1e3,
+        float(np.degrees(result.robot_sigma_preset.rotation_rad)), result.robot_sigma_estimated,
         result.robot_sigma_translation_m * 1e3, float(np.degrees(result.robot_sigma_rotation_rad)),
         floor[0] * 1e3, float(np.degrees(floor[1])),
         float(np.linalg.norm(d[:, :3], axis=1).max() * 1e3) if d.size else 0.0,

@@ -17,6 +17,7 @@ from armcal.core.transforms import rotation_angle_between
 from armcal.solver.model_choice import MARGIN, choose_pose_model
 from armcal.solver.problem import SolveOptions
 from armcal.solver.refine import solve
+from armcal.solver.robot_sigma import RobotSigma
 from armcal.solver.synthetic import SceneConfig, make_scene
 
 
@@ -58,7 +59,8 @@ def test_corrections_that_only_absorb_noise_give_way_to_the_poses_as_reported(se
     assert result.cost == "plain"
     assert all(not np.any(d) for d in result.pose_corrections.values())
     # the correction model's level of the arm is kept for the error bars' floor
-    assert result.arm_level == (robust.robot_sigma_translation_m, robust.robot_sigma_rotation_rad)
+    assert result.arm_level == RobotSigma(robust.robot_sigma_translation_m,
+                                          robust.robot_sigma_rotation_rad)
     assert result.pose_model["chosen"] == "poses as reported"
     assert any("poses as reported predict frames left out better" in w for w in result.warnings)
     assert choice.cross_validation.in_sample_rms_px == pytest.approx(result.rms_px)

@@ -17,6 +17,8 @@ from armcal.solver.initial_guess import METHODS, initial_guess
 from armcal.solver.problem import CalibrationProblem, SolveOptions
 from armcal.solver.refine import solve
 from armcal.solver.residuals import evaluate, make_layout, sparse_jacobian, start_vector
+from armcal.solver.robot_sigma import RobotSigma
+from armcal.solver.state_index import StateIndex
 
 SETUPS = ["eye-to-hand", "eye-in-hand"]
 
@@ -126,7 +128,7 @@ def test_fixed_square_size_is_kept_and_reported(synthetic_scene):
     problem, _ = synthetic_scene(36, n_poses=12)
     res = solve(problem, SolveOptions(fix_square_size=True))
     assert res.hand_eye.square_size == problem.board.square_size and res.square_size_fixed
-    assert np.all(res.covariance[12] == 0)
+    assert np.all(res.covariance[StateIndex.scale] == 0)
     assert "square size fixed" in res.covariance_note
 
 
@@ -187,12 +189,12 @@ def test_result_fields_and_jacobian_covariance_match_the_crb(solved_scene):
     assert all(v.shape == (6,) for v in res.pose_corrections.values())
     assert res.robot_sigma_translation_m == KNOWN_NOISE.robot_sigma_translation_m
     assert not res.robot_sigma_estimated
-    C = res.covariance[:13, :13]
+    C = res.covariance[StateIndex.transforms_and_scale, StateIndex.transforms_and_scale]
     assert np.allclose(C, C.T) and np.all(np.linalg.eigvalsh(C) > 0)
     crb = cramer_rao_bound(problem, truth)
     # same model and noise levels, evaluated at the estimate instead of the truth and with the
     # estimated corner sigma: the translation variances agree within 30 %
-    sd_t = np.sqrt(np.diag(C)[:3]) * 1e3
+    sd_t = np.sqrt(np.diag(C)[StateIndex.camera_translation]) * 1e3
     assert np.allclose(sd_t, crb.camera.position_std_mm, rtol=0.3)
     assert res.corner_sigma_px == pytest.approx(truth.config.corner_sigma_px, rel=0.15)
     assert res.observability.condition_number > 1 and res.observability.weak_parameters == ()
@@ -208,7 +210,8 @@ def test_the_arms_error_level_is_estimated_from_the_data(solved_scene, synthetic
     that varies between poses (measured 0.4-0.6 of it; the rest is common to every frame and is
     the error bars' floor), far above the repeatability."""
     problem, truth, res = solved_scene(39, setup=setup, n_poses=20)
-    assert res.robot_sigma_estimated and res.robot_sigma_preset == (1e-3, np.radians(0.05))
+    assert res.robot_sigma_estimated
+    assert res.robot_sigma_preset == RobotSigma(1e-3, np.radians(0.05))
     assert 5e-5 / 2 < res.robot_sigma_translation_m < 5e-5 * 2
     assert np.deg2rad(0.01) / 2 < res.robot_sigma_rotation_rad < np.deg2rad(0.01) * 2
     kin_problem, kin_truth = synthetic_scene(39, setup=setup, n_poses=20,
