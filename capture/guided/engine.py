@@ -10,14 +10,15 @@ records carry the plan index of every pose already done).
 Arm and camera faults are told apart by which device raised, and handled separately:
 
 - camera (a grab fails, the device is gone): the camera is closed and reopened with backoff
-  (``retry_backoff_s`` doubling up to ``retry_backoff_max_s``) for up to
-  ``camera_retry_budget_s``; the arm is not moved meanwhile, nor until the camera is back; then
-  the same pose is settled and grabbed again (the arm is still there);
+  (``retry_backoff_s`` doubling up to ``retry_backoff_max_s``, :mod:`capture.guided.retry`) for
+  up to ``camera_retry_budget_s``; the arm is not moved meanwhile, nor until the camera is
+  back; then the same pose is settled and grabbed again (the arm is still there);
 - arm link (LinkLostError from the arm; the adapter has stopped the arm as well as it could):
   the arm is reconnected with the same backoff for up to ``arm_retry_budget_s``, stopped again,
   and the pose is tried again (``pose_attempts`` in all, then skipped).
 
-When a budget runs out the session closes (SessionAborted, exit 1) and stays resumable.
+The budgets are the cell config's ``robot.recovery`` (:class:`CaptureSettings.recovery`). When a
+budget runs out the session closes (SessionAborted, exit 1) and stays resumable.
 """
 
 from __future__ import annotations
@@ -30,6 +31,8 @@ from typing import Protocol
 import numpy as np
 
 from armcal.capture.guided.planner import Plan, PlannedPose
+from armcal.capture.guided.retry import RetryPolicy
+from armcal.capture.store.cell_config import RecoverySettings
 from armcal.capture.store.records import FrameRecord
 from armcal.capture.store.session import SessionWriter
 from armcal.core.errors import (
@@ -41,6 +44,7 @@ from armcal.core.errors import (
 )
 from armcal.core.transforms import rotation_angle_between, ur_pose_of
 from armcal.drivers.protocols import Arm, Camera
+from armcal.drivers.settings import SettleSettings
 from armcal.solver.detection.types import Detection
 
 
@@ -56,28 +60,31 @@ class CaptureUI(Protocol):
 
 @dataclass(frozen=True)
 class CaptureSettings:
-    """Motion, timing and fault budgets of a capture run. Speeds in the move kind's units (m/s or
-    rad/s), times in seconds. ``arm_retry_budget_s`` / ``camera_retry_budget_s``: how long a
-    lost device is retried before the session closes; ``retry_backoff_s`` the first pause
-    between attempts (doubling up to ``retry_backoff_max_s``); ``pose_attempts``: tries of one
-    pose across arm link losses before it is skipped."""
+    """Motion, timing and fault budgets of a capture run.
+
+    Attributes:
+        kind: move kind, ``"joint"`` or ``"linear"``.
+        speed, acceleration: of every move, in the kind's units (rad/s, rad/s^2 or m/s, m/s^2).
+        move_deadline_s: deadline of one move, s.
+        settle: when the arm counts as settled before a grab (the cell config's
+            ``robot.settle``).
+        grab_timeout_s: time allowed for a frame newer than the settle moment, s.
+        max_motion_during_grab_m, max_rotation_during_grab_deg: a frame is rejected when the
+            arm moved more than this (m, deg) between the settle and the read after the grab.
+        max_retries_after_recovery: protective stops recovered at one pose before giving up.
+        recovery: fault budgets and backoff (the cell config's ``robot.recovery``).
+    """
 
     kind: str = "joint"
     speed: float = 0.25
     acceleration: float = 0.5
     move_deadline_s: float = 30.0
-    dwell_s: float = 0.3
-    speed_tol: float = 1e-3
-    settle_timeout_s: float = 5.0
+    settle: SettleSettings = field(default_factory=SettleSettings)
     grab_timeout_s: float = 3.0
     max_motion_during_grab_m: float = 2e-4
     max_rotation_during_grab_deg: float = 0.02
     max_retries_after_recovery: int = 1
-    arm_retry_budget_s: float = 30.0
-    camera_retry_budget_s: float = 30.0
-    retry_backoff_s: float = 0.5
-    retry_backoff_max_s: float = 2.0
-    pose_attempts: int = 2
+    recovery: RecoverySettings = field(default_factory=RecoverySettings)
 
 
 @dataclass
@@ -202,7 +209,7 @@ class CaptureEngine:
                 link_losses += 1
                 # when this aborts, the pose has no record: --resume tries it again
                 self._recover_arm(pose, exc, done, total)
-                if link_losses >= self.settings.pose_attempts:
+                if link_losses >= self.settings.recovery.pose_attempts:
                     self._skip(pose, f"link lost {link_losses} times at this pose: {exc}",
                                outcome, done, total)
                     return
@@ -221,75 +228,62 @@ class CaptureEngine:
         self.ui.pose_status(done, total, message)
 
     # -- device faults -----------------------------------------------------------------------
-    def _backoff(self):
-        """Pauses between recovery attempts: retry_backoff_s, doubling, capped."""
-        delay = self.settings.retry_backoff_s
-        while True:
-            yield delay
-            delay = min(2 * delay, self.settings.retry_backoff_max_s)
+    def _retry_policy(self, budget_s: float) -> RetryPolicy:
+        r = self.settings.recovery
+        return RetryPolicy(budget_s, r.retry_backoff_s, r.retry_backoff_max_s)
 
     def _recover_camera(self, pose: PlannedPose, cause: DeviceError, done: int,
                         total: int) -> None:
         """Reopen the camera with backoff until it works or the budget is spent; the arm is not
         moved meanwhile. Raises SessionAborted when the camera does not come back."""
-        s, now = self.settings, time.monotonic()
-        self._camera_down_since = self._camera_down_since or now
+        budget_s = self.settings.recovery.camera_retry_budget_s
+        self._camera_down_since = self._camera_down_since or time.monotonic()
         self.ui.pose_status(done, total, f"camera lost at pose {pose.index + 1} ({cause}); "
                             "reopening it, the arm stays where it is")
-        attempts, last = 0, cause
-        for delay in self._backoff():
-            attempts += 1
+
+        def reopen() -> None:
             try:
                 self.camera.close()
             except ArmcalError:
                 pass  # the device is gone: nothing to release
-            try:
-                self.camera.open()
-                waited = time.monotonic() - self._camera_down_since
-                self.ui.pose_status(done, total, f"camera back {waited:.1f} s after the fault "
-                                    f"was seen ({attempts} reopen attempt"
-                                    f"{'s' * (attempts > 1)})")
-                return
-            except DeviceError as exc:
-                last = exc
-            waited = time.monotonic() - self._camera_down_since
-            if waited + delay > s.camera_retry_budget_s:
-                raise SessionAborted(
-                    f"camera lost at pose {pose.index + 1} and not back after {attempts} reopen "
-                    f"attempts in {waited:.1f} s (budget {s.camera_retry_budget_s:g} s): {last}; "
-                    "the arm was not moved meanwhile") from None
-            time.sleep(delay)
+            self.camera.open()
+
+        out = self._retry_policy(budget_s).retry(reopen, self._camera_down_since, cause)
+        if not out.recovered:
+            raise SessionAborted(
+                f"camera lost at pose {pose.index + 1} and not back after {out.attempts} reopen "
+                f"attempts in {out.waited_s:.1f} s (budget {budget_s:g} s): {out.last_error}; "
+                "the arm was not moved meanwhile")
+        self.ui.pose_status(done, total, f"camera back {out.waited_s:.1f} s after the fault "
+                            f"was seen ({out.attempts} reopen attempt"
+                            f"{'s' * (out.attempts > 1)})")
 
     def _recover_arm(self, pose: PlannedPose, cause: LinkLostError, done: int,
                      total: int) -> None:
         """Reconnect the arm with backoff until it answers or the budget is spent, then stop it
         (whatever it was doing). Raises SessionAborted when it does not come back."""
-        s, now = self.settings, time.monotonic()
-        self._arm_down_since = self._arm_down_since or now
+        budget_s = self.settings.recovery.arm_retry_budget_s
+        self._arm_down_since = self._arm_down_since or time.monotonic()
         self.ui.pose_status(done, total, f"link to the arm lost at pose {pose.index + 1}: "
                             f"{cause}; reconnecting")
-        attempts, last = 0, cause
-        for delay in self._backoff():
-            attempts += 1
-            try:
-                self.arm.connect()
-                self.arm.stop()
-                waited = time.monotonic() - self._arm_down_since
-                self.ui.pose_status(done, total, f"reconnected to the arm after {waited:.1f} s "
-                                    f"({attempts} attempt{'s' * (attempts > 1)})")
-                return
-            except SafetyError as exc:  # reachable but blocked: a person must act
-                raise SessionAborted(f"link to the arm lost at pose {pose.index + 1}; the arm "
-                                     f"answers again but: {exc}") from None
-            except DeviceError as exc:
-                last = exc
-            waited = time.monotonic() - self._arm_down_since
-            if waited + delay > s.arm_retry_budget_s:
-                raise SessionAborted(
-                    f"link to the arm lost at pose {pose.index + 1} and not back after "
-                    f"{attempts} reconnect attempts in {waited:.1f} s (budget "
-                    f"{s.arm_retry_budget_s:g} s): {last}") from None
-            time.sleep(delay)
+
+        def reconnect() -> None:
+            self.arm.connect()
+            self.arm.stop()
+
+        try:
+            out = self._retry_policy(budget_s).retry(reconnect, self._arm_down_since, cause,
+                                                     give_up_on=(SafetyError,))
+        except SafetyError as exc:  # reachable but blocked: a person must act
+            raise SessionAborted(f"link to the arm lost at pose {pose.index + 1}; the arm "
+                                 f"answers again but: {exc}") from None
+        if not out.recovered:
+            raise SessionAborted(
+                f"link to the arm lost at pose {pose.index + 1} and not back after "
+                f"{out.attempts} reconnect attempts in {out.waited_s:.1f} s (budget "
+                f"{budget_s:g} s): {out.last_error}")
+        self.ui.pose_status(done, total, f"reconnected to the arm after {out.waited_s:.1f} s "
+                            f"({out.attempts} attempt{'s' * (out.attempts > 1)})")
 
     def _skip(self, pose: PlannedPose, reason: str, outcome: CaptureOutcome, done: int,
               total: int) -> None:
@@ -315,8 +309,8 @@ class CaptureEngine:
     def _capture_here(self, pose: PlannedPose) -> tuple[FrameRecord | None, str]:
         """Settle, grab, check and store at the pose the arm is at (it does not move here)."""
         s = self.settings
-        settled = self.arm.wait_settled(dwell_s=s.dwell_s, timeout_s=s.settle_timeout_s,
-                                        speed_tol=s.speed_tol)
+        settled = self.arm.wait_settled(dwell_s=s.settle.dwell_s, timeout_s=s.settle.timeout_s,
+                                        speed_tol=s.settle.speed_tol)
         frame = self._grab(settled.timestamp)
         after = self.arm.read_pose()
         moved_m = float(np.linalg.norm(after.T_base_tcp[:3, 3] - settled.T_base_tcp[:3, 3]))

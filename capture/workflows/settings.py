@@ -22,11 +22,9 @@ def guided_settings(cfg: CellConfig) -> GuidedSettings:
     pivot = plan.explore_pivot_m
     if pivot is None:  # eye-in-hand: turn the camera about a point near the board
         pivot = EYE_IN_HAND_PIVOT_M if cfg.setup == Setup.EYE_IN_HAND else 0.0
-    limits, settle, recovery = cfg.robot.limits, cfg.robot.settle, cfg.robot.recovery
+    limits = cfg.robot.limits
     capture = CaptureSettings(kind="joint", speed=0.8 * limits.max_joint_speed,
                               acceleration=0.8 * limits.max_joint_acceleration,
-                              dwell_s=settle.dwell_s, speed_tol=settle.speed_tol,
-                              settle_timeout_s=settle.timeout_s,
-                              **recovery.model_dump())
+                              settle=cfg.robot.settle, recovery=cfg.robot.recovery)
     return GuidedSettings(plan.explore_angle_deg, pivot, target,
                           PlanSettings(**plan.pose_settings()), capture)

@@ -6,13 +6,16 @@ session, resumable. The camera is a stand-in that always sees the board."""
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 
 import pytest
 
 from armcal.capture.guided.engine import CaptureEngine, CaptureSettings, SessionAborted
 from armcal.capture.guided.planner import Plan, PlannedPose
+from armcal.capture.store.cell_config import RecoverySettings
 from armcal.capture.store.session import SessionHeader, SessionWriter, load_session
 from armcal.core.transforms import T_from_ur_pose
+from armcal.drivers.settings import SettleSettings
 from armcal.solver.board import board_from_dict
 from armcal.solver.detection.types import Detection
 
@@ -23,8 +26,9 @@ from .test_ur_faults import _fault_time, _restore_after
 pytest.importorskip("rtde_receive", reason="ur_rtde is not installed")
 
 BOARD = board_from_dict({"type": "checkerboard", "inner_corners": [9, 6], "square_size": 0.025})
-SETTINGS = CaptureSettings(kind="linear", speed=0.05, acceleration=1.0, dwell_s=0.1,
-                           move_deadline_s=20.0, retry_backoff_s=0.5, retry_backoff_max_s=1.0)
+SETTINGS = CaptureSettings(kind="linear", speed=0.05, acceleration=1.0,
+                           settle=SettleSettings(dwell_s=0.1), move_deadline_s=20.0,
+                           recovery=RecoverySettings(retry_backoff_s=0.5, retry_backoff_max_s=1.0))
 MARGIN_S = 3.0
 
 
@@ -85,7 +89,8 @@ def test_outage_of_2_s_mid_move_is_ridden_out(fake_ur, tmp_path):
 
 def test_outage_longer_than_the_budget_closes_the_session(fake_ur, tmp_path):
     budget = 4.0
-    settings = CaptureSettings(**{**SETTINGS.__dict__, "arm_retry_budget_s": budget})
+    settings = replace(SETTINGS, recovery=RecoverySettings(
+        **{**SETTINGS.recovery.model_dump(), "arm_retry_budget_s": budget}))
     arm, engine, plan, ui = _run(fake_ur, tmp_path, settings)
     fake_ur.request("fault_after", ms=300, then="drop")
     t0 = time.monotonic()

@@ -101,7 +101,7 @@ def test_recovery_budgets_reach_the_capture_and_bad_ones_are_named(tmp_path):
 
     path = _write(tmp_path, "sim_cell.yaml", **{"robot.recovery.camera_retry_budget_s": 5,
                                                 "robot.recovery.pose_attempts": 3})
-    capture = guided_settings(load_cell_config(path)).capture
+    capture = guided_settings(load_cell_config(path)).capture.recovery
     assert (capture.camera_retry_budget_s, capture.pose_attempts) == (5.0, 3)
     assert capture.arm_retry_budget_s == 30.0                      # the default kept
     path = _write(tmp_path, "sim_cell.yaml", **{"robot.recovery.pose_attempts": 0})

@@ -16,7 +16,9 @@ import pytest
 
 from armcal.capture.guided.engine import CaptureEngine, CaptureSettings, SessionAborted
 from armcal.capture.guided.planner import Plan, PlannedPose
+from armcal.capture.store.cell_config import RecoverySettings
 from armcal.capture.store.session import SessionHeader, SessionWriter, load_session
+from armcal.drivers.settings import SettleSettings
 from armcal.drivers.sim.cell import build_sim_cell
 from armcal.solver.detection.cascade import detect_board
 
@@ -57,7 +59,8 @@ def plan(sim_scene) -> Plan:
                 start_T_base_tcp=sim_scene.cfg.robot.start_pose)
 
 
-SETTINGS = CaptureSettings(speed=0.5, acceleration=1.0, dwell_s=0.1, move_deadline_s=20.0)
+SETTINGS = CaptureSettings(speed=0.5, acceleration=1.0, settle=SettleSettings(dwell_s=0.1),
+                           move_deadline_s=20.0)
 
 
 def _engine(sim_scene, tmp_path, ui, arm, camera, resume=False):
@@ -150,7 +153,8 @@ def test_arm_outage_of_2_s_is_ridden_out_with_backoff(sim_scene, plan, tmp_path)
 
     ui = ScriptedUI(after_pose=drop_then_restore)
     engine = _engine(sim_scene, tmp_path, ui, arm, camera)
-    engine.settings = replace(SETTINGS, arm_retry_budget_s=10.0, **FAST_RETRY)
+    engine.settings = replace(SETTINGS, recovery=RecoverySettings(arm_retry_budget_s=10.0,
+                                                                **FAST_RETRY))
     outcome = engine.run(plan)
     assert _plan_indices(tmp_path / "session") == [0, 1, 2, 3, 4]  # the pose was tried again
     assert outcome.skipped == [] and outcome.ended == "completed"
@@ -165,7 +169,8 @@ def test_arm_link_down_for_good_closes_the_session_within_its_budget(sim_scene, 
     arm, camera = _cell(sim_scene)
     ui = ScriptedUI(after_pose=lambda n: arm.drop_link() if n == 1 else None)
     engine = _engine(sim_scene, tmp_path, ui, arm, camera)
-    engine.settings = replace(SETTINGS, arm_retry_budget_s=3.0, **FAST_RETRY)
+    engine.settings = replace(SETTINGS, recovery=RecoverySettings(arm_retry_budget_s=3.0,
+                                                                **FAST_RETRY))
     t0 = time.monotonic()
     with pytest.raises(SessionAborted, match=r"link to the arm lost at pose 2 and not back after "
                        r"\d+ reconnect attempts in [\d.]+ s \(budget 3 s\)") as info:
@@ -196,7 +201,7 @@ def test_camera_unplugged_for_6_s_is_reopened_without_moving_the_arm(sim_scene, 
     arm = RecordingArm(sim_arm, on_settle=unplug_at_the_third_pose)
     ui = ScriptedUI()
     engine = _engine(sim_scene, tmp_path, ui, arm, camera)
-    engine.settings = replace(SETTINGS, camera_retry_budget_s=20.0)
+    engine.settings = replace(SETTINGS, recovery=RecoverySettings(camera_retry_budget_s=20.0))
     outcome = engine.run(plan)
     t_unplug = unplugged["t"]
     t_back = next(t for t, ok in camera.opens if ok and t > t_unplug)
@@ -223,7 +228,8 @@ def test_camera_that_stays_unplugged_closes_the_session(sim_scene, plan, tmp_pat
     sim_arm, camera = _cell(sim_scene)
     arm = RecordingArm(sim_arm, on_settle=lambda n: camera.unplug() if n == 2 else None)
     engine = _engine(sim_scene, tmp_path, ScriptedUI(), arm, camera)
-    engine.settings = replace(SETTINGS, camera_retry_budget_s=3.0, **FAST_RETRY)
+    engine.settings = replace(SETTINGS, recovery=RecoverySettings(camera_retry_budget_s=3.0,
+                                                                **FAST_RETRY))
     t0 = time.monotonic()
     with pytest.raises(SessionAborted, match=r"camera lost at pose 2 and not back after \d+ "
                        r"reopen attempts .*budget 3 s.*device not found.*the arm was not "

@@ -229,7 +229,9 @@ def scenario_capture_unplug(args: dict) -> dict:
 
     from armcal.capture.guided.engine import CaptureEngine, CaptureSettings
     from armcal.capture.guided.planner import Plan, PlannedPose
+    from armcal.capture.store.cell_config import RecoverySettings
     from armcal.capture.store.session import SessionHeader, SessionWriter, load_session
+    from armcal.drivers.settings import SettleSettings
     from armcal.solver.board import board_from_dict
     from armcal.solver.detection.types import Detection
 
@@ -259,7 +261,8 @@ def scenario_capture_unplug(args: dict) -> dict:
     arm = StandInArm(unplug)
     camera = RecordingCamera(V4L2Camera(settings_of(args)))
     camera.open()
-    settings = CaptureSettings(dwell_s=0.05, grab_timeout_s=2.0, camera_retry_budget_s=20.0)
+    settings = CaptureSettings(settle=SettleSettings(dwell_s=0.05), grab_timeout_s=2.0,
+                               recovery=RecoverySettings(camera_retry_budget_s=20.0))
     messages = []
 
     class UI:
