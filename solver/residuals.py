@@ -321,8 +321,8 @@ def evaluate(layout: Layout, theta: np.ndarray, jacobian: bool | str = False):
         else:
             d_rho = -_by_frame(layout, J_mid, np.swapaxes(R_E, 1, 2))
             d_phi = _by_frame(layout, _cross(J_mid, q_mid), Jr_E)
-        sig = layout.robot_sigma
-        D_delta = np.concatenate([d_rho * sig.translation_m, d_phi * sig.rotation_rad],
+        robot = layout.robot_sigma
+        D_delta = np.concatenate([d_rho * robot.translation_m, d_phi * robot.rotation_rad],
                                  axis=2).reshape(2 * P, 6)
     if jacobian == "delta":
         return r, None, D_delta
