@@ -24,7 +24,6 @@ from pathlib import Path
 
 import numpy as np
 
-from armcal.capture.store.board_probe import check_board_size
 from armcal.capture.store.images import decode_image
 from armcal.capture.store.limits import IMAGE_BYTES, check_file_size
 from armcal.capture.store.pose_files import PoseEntry, read_poses
@@ -41,6 +40,7 @@ from armcal.core.frames import Setup
 from armcal.core.workers import init_quiet_worker
 from armcal.solver.board import BoardSpec
 from armcal.solver.camera_model import Intrinsics
+from armcal.solver.detection.board_probe import check_board_size
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".pgm", ".ppm")
 
@@ -185,11 +185,15 @@ class _FrameLoader:
 
 
 def _first_images(pairs, first: np.ndarray | None):
-    """(name, image) of the first pairs, decoded lazily (the first may be already)."""
+    """(name, image) of the pairs, each decoded when asked for (the first may be already); an
+    image that cannot be read is left out (the import names it when it gets there)."""
     if first is not None:
         yield pairs[0][0].name, first
     for path, entry in pairs[0 if first is None else 1:]:
-        yield lambda path=path, entry=entry: (path.name, _read_image_bytes(path, entry.where)[2])
+        try:
+            yield path.name, _read_image_bytes(path, entry.where)[2]
+        except InputError:
+            continue
 
 
 def _staging_pid(staging: Path) -> int | None:
@@ -251,7 +255,7 @@ def _add_frame(writer: SessionWriter, image_path: Path, entry: PoseEntry, data: 
         raise InputError(f"{entry.where}: image {image_path.name} is {this_size[0]}x"
                          f"{this_size[1]} but the intrinsics are for "
                          f"{intrinsics.width}x{intrinsics.height}")
-    writer.add_frame(data, entry.T_base_tcp, source=f"{entry.where}; image {image_path.name}",
+    writer.add_frame(data, entry.T_base_tcp, source=entry.where, image_name=image_path.name,
                      sha256=digest)
     if seen is not None:
         inspections.append((digest, seen))

@@ -7,7 +7,9 @@ line's canonical JSON without the ``crc`` key), so a torn or edited line is dete
   to the session), ``image_sha256``, ``T_base_tcp`` (4x4, metres), ``joints`` (6, rad, or null),
   ``tcp_offset`` (UR pose of the TCP on the flange, or null), ``robot_time`` / ``camera_time``
   (monotonic seconds, or null), ``wall_time`` (ISO 8601 UTC), ``plan_index`` (or null),
-  ``source`` (where the pose came from, e.g. ``"poses.csv line 4"``).
+  ``source`` (where the pose came from, e.g. ``"poses.csv line 4"``), and for an imported frame
+  ``image_name`` (the original image file's name, e.g. ``"im_3.png"``; absent in sessions
+  written before it existed, and in captured ones).
 - ``skip``: a planned pose that gave no frame: ``plan_index``, ``reason``, ``wall_time``.
 - ``open`` / ``close``: a capture run started or ended (``reason``: completed, interrupted, ...).
 """
@@ -42,10 +44,12 @@ class FrameRecord:
     wall_time: str | None = None
     plan_index: int | None = None
     source: str | None = None
+    image_name: str | None = None
 
     def to_dict(self) -> dict:
-        """JSON-ready mapping (without ``kind`` and ``crc``)."""
-        return {
+        """JSON-ready mapping (without ``kind`` and ``crc``); ``image_name`` only when set, so a
+        captured frame's record is what it was before the field existed."""
+        body = {
             "index": self.index, "id": self.id, "image": self.image,
             "image_sha256": self.image_sha256,
             "T_base_tcp": np.asarray(self.T_base_tcp, dtype=float).tolist(),
@@ -54,6 +58,9 @@ class FrameRecord:
             "robot_time": self.robot_time, "camera_time": self.camera_time,
             "wall_time": self.wall_time, "plan_index": self.plan_index, "source": self.source,
         }
+        if self.image_name is not None:
+            body["image_name"] = self.image_name
+        return body
 
 
 @dataclass(frozen=True)
@@ -108,6 +115,13 @@ def _optional_vector(data: dict, key: str, n: int, where: str) -> np.ndarray | N
     return arr
 
 
+def _optional_text(data: dict, key: str, where: str) -> str | None:
+    value = data.get(key)
+    if value is not None and not isinstance(value, str):
+        raise InputError(f"{where}: '{key}' must be text, got {value!r}")
+    return value
+
+
 def frame_from_dict(data: dict, where: str) -> FrameRecord:
     """Validate a decoded ``frame`` record into a :class:`FrameRecord` (InputError on problems)."""
     for key in ("index", "id", "image", "image_sha256", "T_base_tcp"):
@@ -125,5 +139,5 @@ def frame_from_dict(data: dict, where: str) -> FrameRecord:
         tcp_offset=_optional_vector(data, "tcp_offset", 6, where),
         robot_time=data.get("robot_time"), camera_time=data.get("camera_time"),
         wall_time=data.get("wall_time"), plan_index=data.get("plan_index"),
-        source=data.get("source"),
+        source=data.get("source"), image_name=_optional_text(data, "image_name", where),
     )

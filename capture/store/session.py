@@ -6,12 +6,13 @@ Layout (documented in the README)::
       session.yaml      header: format, id, setup, board, camera/robot settings, software versions
       intrinsics.yaml   optional, ROS camera_info layout (docs/design.md)
       frames/f0001.png  lossless PNG, one per frame
-      records.jsonl     append-only log: one checksummed JSON record per line (session_records)
+      records.jsonl     append-only log: one checksummed JSON record per line
+                        (:mod:`capture.store.records`)
       cache/            detections keyed by image content and detector settings (re-creatable)
 
-Writes are atomic (:mod:`capture.atomic`): an image is in place before the record that names it,
-and a record is one fsync'd line. A crash can leave at most an orphan image (ignored) or a torn last
-line (ignored with a warning, and cut off before the next append).
+Writes are atomic (:mod:`capture.store.atomic`): an image is in place before the record that
+names it, and a record is one fsync'd line. A crash can leave at most an orphan image (ignored)
+or a torn last line (ignored with a warning, and cut off before the next append).
 """
 
 from __future__ import annotations
@@ -342,12 +343,13 @@ class SessionWriter:
     def add_frame(self, image: np.ndarray | bytes, T_base_tcp: np.ndarray, *,
                   joints=None, tcp_offset=None, robot_time: float | None = None,
                   camera_time: float | None = None, plan_index: int | None = None,
-                  source: str | None = None, sha256: str | None = None) -> FrameRecord:
+                  source: str | None = None, image_name: str | None = None,
+                  sha256: str | None = None) -> FrameRecord:
         """Store one frame: the PNG first (atomically), then its record.
 
         ``image`` is a uint8 array (encoded as PNG) or the bytes of a PNG file (``sha256``: their
         digest, when the caller has it already). ``T_base_tcp`` is (4, 4), metres; ``joints``
-        (6,) rad; ``tcp_offset`` (6,) UR pose.
+        (6,) rad; ``tcp_offset`` (6,) UR pose; ``image_name`` the original file's name (import).
         """
         data = image if isinstance(image, bytes) else encode_png(np.asarray(image))
         index = len(self.session.frames) + 1
@@ -361,7 +363,7 @@ class SessionWriter:
             joints=None if joints is None else np.asarray(joints, dtype=float),
             tcp_offset=None if tcp_offset is None else np.asarray(tcp_offset, dtype=float),
             robot_time=robot_time, camera_time=camera_time, wall_time=utc_now(),
-            plan_index=plan_index, source=source)
+            plan_index=plan_index, source=source, image_name=image_name)
         self._append("frame", record.to_dict())
         self.session.frames.append(record)
         return record

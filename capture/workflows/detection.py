@@ -18,7 +18,6 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 from armcal.capture.store.atomic import write_text_atomic
-from armcal.capture.store.board_probe import check_board_size
 from armcal.capture.store.images import decode_image, fingerprint
 from armcal.capture.store.provenance import store_fingerprints
 from armcal.capture.store.records import FrameRecord
@@ -27,6 +26,7 @@ from armcal.capture.workflows.ui import UI
 from armcal.core.errors import InputError
 from armcal.core.workers import default_workers, init_quiet_worker
 from armcal.solver.board import BoardSpec
+from armcal.solver.detection.board_probe import check_board_size
 from armcal.solver.detection.cascade import detect_board
 from armcal.solver.detection.types import Detection, DetectorSettings
 
@@ -84,9 +84,19 @@ PROBE_FRAMES = 3
 def probe_board_size(session: Session, frames: list[FrameRecord]) -> None:
     """InputError at once when the first frames show a checkerboard one off the declared
     inner corners (squares counted instead of corners), before minutes of full detection."""
-    check_board_size(((lambda f=f: (f"frame {f.id}", session.read_image(f))) for f in frames),
-                     session.header.board, str(session.path / "session.yaml"),
+    check_board_size(_readable_images(session, frames), session.header.board,
+                     str(session.path / "session.yaml"),
                      "import the session again with a board file that says", PROBE_FRAMES)
+
+
+def _readable_images(session: Session, frames: list[FrameRecord]):
+    """``("frame f0001", pixels)`` of each frame, read when asked for; unreadable ones left out
+    (the detection names them)."""
+    for frame in frames:
+        try:
+            yield f"frame {frame.id}", session.read_image(frame)
+        except InputError:
+            continue
 
 
 def detect_session(session: Session, settings: DetectorSettings | None = None, *,

@@ -86,6 +86,17 @@ def test_import_csv_rows_name_their_image_in_any_order(cell):
     assert int(session.read_image(session.frames[0])[0, 0]) == 20 * (N - 1)
 
 
+def test_the_original_image_name_is_a_field_of_the_frame(cell):
+    """Each frame record names its original image file (``image_name``) apart from where its
+    pose came from (``source``: file and line)."""
+    result = _run(cell, _txt(cell))
+    assert result.exit_code == 0, result.output
+    session = load_session(cell / "out")
+    assert [f.image_name for f in session.frames] == _image_names(cell)
+    assert [f.source for f in session.frames] == [f"{cell / 'poses.txt'} line {k}"
+                                                  for k in range(1, N + 1)]
+
+
 def test_import_matrix_text_pairs_in_natural_order(cell):
     result = _run(cell, _txt(cell))
     assert result.exit_code == 0, result.output

@@ -118,6 +118,6 @@ def test_import_pairs_a_quaternion_csv_with_its_images(tmp_path: Path):
                                  str(tmp_path / "board.yaml"), "--out", str(tmp_path / "out")])
     assert result.exit_code == 0, result.output
     session = load_session(tmp_path / "out")
-    by_name = {f.source.split("image ")[-1]: f for f in session.frames}
+    by_name = {f.image_name: f for f in session.frames}
     for name, T in zip(names, _poses()):
         np.testing.assert_allclose(by_name[name].T_base_tcp, T, atol=1e-9)

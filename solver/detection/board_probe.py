@@ -4,11 +4,19 @@ A 10 x 7 square checkerboard has 9 x 6 inner corners. Given ``inner_corners: [10
 detector tries every variant on every frame before saying "not found" (minutes for a session);
 OpenCV's classic detector on a half-size copy answers the same question for one frame in a few
 milliseconds, its sector-based detector (tried when that fails) in a tenth of a second.
-:func:`off_by_one_size` asks it for the declared size and, when that fails, for one fewer (and
-one more) in each direction.
+:func:`probe_size` asks it for the declared size and, when that fails, for one fewer (and one
+more) in each direction; :func:`off_by_one_size` judges a few frames; :func:`check_board_size`
+turns a mismatch into the one-line error.
+
+Pure: images (arrays) in, a size or an error out. Reading the images is the caller's (the store's
+importer, the detection workflow): it hands in ``(name, image)`` pairs, lazily when it likes, and
+leaves out the frames it cannot read.
 """
 
 from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
@@ -47,33 +55,46 @@ def probe_size(image: np.ndarray, board: BoardSpec) -> tuple[int, int] | None:
     return None
 
 
-def check_board_size(images, board: BoardSpec, where: str, fix: str,
-                     limit: int = 3) -> None:
-    """InputError when the first ``limit`` of ``images`` ((name, array) pairs, or callables
-    returning one) show a checkerboard one off the declared inner corners: in at least two of
-    them (or the only one) and the declared size in none. Stops at the first image showing the
-    declared size. A frame that cannot be read is skipped."""
+@dataclass(frozen=True)
+class SizeMismatch:
+    """A checkerboard seen one off the declared inner corners: the size seen and where."""
+
+    size: tuple[int, int]
+    frames: tuple[str, ...]
+
+
+def off_by_one_size(images: Iterable[tuple[str, np.ndarray]], board: BoardSpec,
+                    limit: int = 3) -> SizeMismatch | None:
+    """The size the first ``limit`` of ``images`` ((name, array) pairs) show instead of the
+    declared inner corners: in at least two of them (or the only one) and the declared size in
+    none; else None. Stops at the first image showing the declared size (and never takes more
+    than ``limit`` images from ``images``)."""
     if board.type != "checkerboard":
-        return
+        return None
     declared = tuple(board.inner_corners)
     found: dict[tuple[int, int], list[str]] = {}
     looked = 0
-    for item in images:
-        if looked >= limit:
-            break
-        try:
-            name, image = item() if callable(item) else item
-        except InputError:
-            continue
+    for name, image in images:
         looked += 1
         size = probe_size(image, board)
         if size == declared:
-            return
+            return None
         if size is not None:
             found.setdefault(size, []).append(name)
+        if looked >= limit:
+            break
     for size, names in found.items():
         if len(names) >= min(2, looked):
-            raise board_size_error(where, ", ".join(names), board, size, fix)
+            return SizeMismatch(size, tuple(names))
+    return None
+
+
+def check_board_size(images: Iterable[tuple[str, np.ndarray]], board: BoardSpec, where: str,
+                     fix: str, limit: int = 3) -> None:
+    """InputError (:func:`board_size_error`) when :func:`off_by_one_size` finds a mismatch."""
+    mismatch = off_by_one_size(images, board, limit)
+    if mismatch is not None:
+        raise board_size_error(where, ", ".join(mismatch.frames), board, mismatch.size, fix)
 
 
 def board_size_error(where: str, frame: str, board: BoardSpec, size: tuple[int, int],
