@@ -14,9 +14,9 @@ only shortens what the sim spends: move durations and the settle dwell are multi
 deadlines and timeouts (``deadline_s``, ``timeout_s``) are wall seconds and are not scaled. Reported
 TCP speeds are simulated (physical) speeds, in the units of the commanded ones.
 
-"IK" is a reachability model: the flange (``T_base_tcp @ inv(T_flange_tcp)``) must stay in a
-spherical shell ``reach_min .. reach_max`` around the shoulder point, along the whole path.
-Joint angles are a placeholder: a smooth function of the flange pose, not UR inverse kinematics.
+"IK" is a reachability model (:mod:`drivers.sim.reach`): the flange must stay in a spherical
+shell ``reach_min .. reach_max`` around the shoulder point, along the whole path. Joint angles
+are a placeholder: a smooth function of the flange pose, not UR inverse kinematics.
 
 Absolute error (``kinematic_error_mm`` > 0): the path above is what the controller believes and
 reports (plus ``noise_*``, its repeatability); the tool is physically at
@@ -40,18 +40,17 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from armcal.core.errors import DeviceError, LinkLostError, ProtectiveStopError, SafetyError
-from armcal.core.transforms import T_from_ur_pose, check_rigid, invert_T, make_T
+from armcal.core.transforms import T_from_ur_pose, check_rigid, make_T
 from armcal.drivers.protocols import ArmSample, ArmState, MoveKind
 from armcal.drivers.safety import HardLimits, check_motion, check_state, check_target
 from armcal.drivers.settings import MotionLimits
 from armcal.drivers.sim.kinematic_error import KinematicErrorField
 from armcal.drivers.sim.motion import Segment, path_length, trapezoid
+from armcal.drivers.sim.reach import ReachShell
 from armcal.drivers.sim.settings import SimArmSettings
 
 #: Stops decelerate at this multiple of the commanded acceleration.
 BRAKE_FACTOR = 3.0
-#: Reachability is checked at this many points along a path.
-PATH_CHECKS = 64
 #: Polling period of blocking calls, wall seconds.
 TICK_S = 0.004
 #: Segments of true-pose history kept (older ones are forgotten).
@@ -82,6 +81,7 @@ class SimArm:
         self._rng = np.random.default_rng() if rng is None else rng
         self._lock = threading.RLock()
         self._T_flange_tcp = T_from_ur_pose(settings.tcp_offset)
+        self._reach = ReachShell(settings, self._T_flange_tcp)
         self._rest = settings.start_pose.copy()
         self._kinematics = None
         if settings.kinematic_error_mm > 0:
@@ -204,38 +204,16 @@ class SimArm:
             if s.noise_translation_m > 0 or s.noise_rotation_rad > 0:
                 dR = Rotation.from_rotvec(self._rng.normal(0, s.noise_rotation_rad, 3)).as_matrix()
                 T = make_T(dR @ T[:3, :3], T[:3, 3] + self._rng.normal(0, s.noise_translation_m, 3))
-            return ArmSample(T_base_tcp=T, joints=self._joints(T),
+            return ArmSample(T_base_tcp=T, joints=self._reach.joints(T),
                              tcp_offset=np.array(s.tcp_offset), timestamp=now,
                              tcp_speed=self._true_twist(now))
-
-    def _joints(self, T_base_tcp: np.ndarray) -> np.ndarray:
-        T_flange = T_base_tcp @ invert_T(self._T_flange_tcp)
-        p = T_flange[:3, 3] - self.settings.shoulder
-        r = float(np.linalg.norm(p))
-        elbow = math.acos(min(max(r / self.settings.reach_max, -1.0), 1.0))
-        wrist = Rotation.from_matrix(T_flange[:3, :3]).as_euler("zyz")
-        return np.array([math.atan2(p[1], p[0]), -math.atan2(p[2], math.hypot(p[0], p[1])) - elbow,
-                         2 * elbow, *wrist])
-
-    def _check_path(self, T_from: np.ndarray, T_to: np.ndarray) -> None:
-        """The reachability "IK": SafetyError when the flange leaves the reach shell."""
-        seg = Segment(0.0, 1.0, T_from, T_to, 1.0, ((0.0, 0.0, 1.0, 0.0),), 1.0)
-        s = self.settings
-        for u in np.linspace(0.0, 1.0, PATH_CHECKS):
-            flange = seg.pose(float(u)) @ invert_T(self._T_flange_tcp)
-            r = float(np.linalg.norm(flange[:3, 3] - s.shoulder))
-            if not (s.reach_min <= r <= s.reach_max):
-                where = "target" if u == 1.0 else f"path at {u:.0%}"
-                raise SafetyError(f"refused move: {where} not reachable: flange {r * 1000:.0f} mm "
-                                  f"from the shoulder (reach {s.reach_min * 1000:.0f} .. "
-                                  f"{s.reach_max * 1000:.0f} mm)")
 
     def check_reachable(self, T_base_tcp: np.ndarray) -> str | None:
         """None when ``T_base_tcp`` is inside the workspace box and the reach shell, else why."""
         try:
             check_target(T_base_tcp, self.limits)
             T = np.asarray(T_base_tcp, dtype=float)
-            self._check_path(T, T)
+            self._reach.check_path(T, T)
         except SafetyError as exc:
             return str(exc)
         return None
@@ -263,7 +241,7 @@ class SimArm:
                 raise SafetyError(f"refused move: deadline_s must be positive, got {deadline_s!r}")
             now = time.monotonic()
             T_from = self._path_pose_at(now)
-            self._check_path(T_from, T_to)
+            self._reach.check_path(T_from, T_to)
             length = path_length(T_from, T_to, kind)
             phases, duration = trapezoid(length, speed * self.settings.speed_slider, acceleration)
             self._segments.append(Segment(now, self.settings.time_scale, T_from, T_to, length,
