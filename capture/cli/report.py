@@ -22,18 +22,18 @@ def report_cmd(
                                 help="Cell config whose validation thresholds apply."),
 ) -> None:
     """Write an HTML report: result and error bars, residuals, coverage, poses, validation."""
-    from armcal.capture.report.gather import write_report
-    from armcal.capture.store.cell_config import load_cell_config
+    from armcal.capture.report.folder import write_report
+    from armcal.capture.workflows.config import load_cell
+    from armcal.capture.workflows.report_data import gather
     from armcal.capture.workflows.validate import thresholds_from
 
     ui = TerminalUI()
     thresholds = None
     if config is not None:
-        thresholds = thresholds_from(load_cell_config(config).validation)
-    notes: list[str] = []
+        thresholds = thresholds_from(load_cell(config).validation)
     with ui.progress("writing the report"):
-        index = write_report(session_dir, calibration, validation, out, thresholds,
-                             warn=notes.append)
-    for note in notes:  # what the report's notes say, on the terminal too
+        data = gather(session_dir, calibration, validation, thresholds)
+        index = write_report(data, out if out is not None else Path(session_dir) / "report")
+    for note in data.notes:  # what the report's notes say, on the terminal too
         ui.warn(note)
     say(f"wrote {index}")

@@ -15,7 +15,6 @@ from armcal.capture.report.verdict import (
     cards,
     held_out_ratio,
     named_transforms,
-    original_name,
 )
 from armcal.capture.store.calibration_file import transform_entry
 
@@ -236,7 +235,7 @@ def _frames_table(data) -> str:
         classes.append("warnrow" if f.status == "rejected" else "")
         rows.append([
             str(k), f"<a href='#overlay-{e(f.frame_id)}'>{e(f.frame_id)}</a>",
-            e(original_name(f.source)) if original_name(f.source) else "&ndash;",
+            e(f.image_name) if f.image_name else "&ndash;",
             f"<span class='{STATUS_CLASS.get(f.status, '')}'>{e(f.status)}</span>",
             f"{len(f.detected_px)}" + (f" ({n_bad} rejected)" if n_bad else ""),
             num(f.rms_file_px, 4), num(f.rms_reported_px, 4), num(f.max_reported_px, 4),
@@ -290,7 +289,7 @@ def _gallery(frames, figures, prefix: str) -> str:
     for f in frames:
         src = figures.get(f"{prefix}:{f.frame_id}")
         if src:
-            name = original_name(f.source)
+            name = f.image_name
             items.append(f"<div id='{e(prefix)}-{e(f.frame_id)}'>" + figure(
                 src, f"{e(f.frame_id)}{' ' + e(name) if name else ''} ({e(f.status)})"
                 f"{': ' + e(f.reason) if f.reason else ''}",

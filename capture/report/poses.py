@@ -79,16 +79,6 @@ def pose_views(frame_ids, status, T_base_tcp, T_base_board, T_base_camera, *,
     return img
 
 
-def board_tilts_deg(T_camera_board: np.ndarray) -> tuple[float, float, float]:
-    """Board tilt seen from the camera (deg): about the camera's y axis (left-right), about its
-    x axis (up-down), and the angle between the board normal and the line of sight."""
-    T = np.asarray(T_camera_board, float)
-    n = T[:3, 2] if T[2, 2] >= 0 else -T[:3, 2]
-    ray = T[:3, 3] / max(np.linalg.norm(T[:3, 3]), 1e-12)
-    return (float(np.degrees(np.arctan2(n[0], n[2]))), float(np.degrees(np.arctan2(n[1], n[2]))),
-            float(np.degrees(np.arccos(np.clip(abs(n @ ray), -1, 1)))))
-
-
 def tilt_scatter(frame_ids, status, tilts_deg, *, width: int = 560, height: int = 520
                  ) -> np.ndarray:
     """Scatter of per-frame (tilt about camera y, tilt about camera x), deg."""

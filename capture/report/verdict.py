@@ -12,7 +12,6 @@ make a calibration ready or not by themselves: they are listed under the verdict
 
 from __future__ import annotations
 
-import re
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -51,20 +50,14 @@ class Verdict:
         return self.state.lower().replace(" ", "")
 
 
-def original_name(source: str | None) -> str | None:
-    """The original image name in a frame record's ``source`` (``"poses.csv line 4; image
-    im_3.png"`` gives ``im_3.png``), else None."""
-    match = re.search(r"(?:^|;\s*)image\s+(.+?)\s*$", source or "")
-    return match.group(1) if match else None
-
-
 def held_out_ratio(cv) -> float | None:
     return cv.held_out_rms_px / cv.in_sample_rms_px if cv is not None and \
         cv.in_sample_rms_px else None
 
 
 def verdict_of(data) -> Verdict:
-    """The verdict of a report's data (:class:`~armcal.capture.report.gather.ReportData`)."""
+    """The verdict of a report's data
+    (:class:`~armcal.capture.workflows.report_data.ReportData`)."""
     cal, v = data.calibration, data.validation
     rep = v.report if v is not None else None
     blockers = []
@@ -90,7 +83,7 @@ def verdict_of(data) -> Verdict:
 
 def _checks(data) -> list[str]:
     cal = data.calibration
-    names = {f.frame_id: original_name(f.source) for f in data.frames}
+    names = {f.frame_id: f.image_name for f in data.frames}
     out = []
     for note in cal.frames.rejected:
         name = names.get(note.frame)

@@ -137,7 +137,7 @@ def test_values_are_the_calibration_files(cell):
 def test_recomputed_residuals_reproduce_the_files(cell):
     """The solve-side predictions (reported pose plus the solve's correction) give the file's
     per-frame RMS; the reported-pose predictions are no better than that."""
-    from armcal.capture.report.gather import gather
+    from armcal.capture.workflows.report_data import gather
 
     session, _, _, cal = cell
     data = gather(session)
@@ -176,11 +176,12 @@ def test_explicit_validation_and_out_folder(cell, held_out_session, tmp_path):
 
 
 def test_text_from_the_session_is_escaped(cell, tmp_path):
-    from armcal.capture.report.gather import write_report
+    from armcal.capture.report.folder import write_report
+    from armcal.capture.workflows.report_data import gather
 
     odd = tmp_path / "cell <b>&'\"x"
     shutil.copytree(cell[0], odd, ignore=shutil.ignore_patterns("report"))
-    page = write_report(odd, out_dir=tmp_path / "r").read_text(encoding="utf-8")
+    page = write_report(gather(odd), tmp_path / "r").read_text(encoding="utf-8")
     assert "<b>&'" not in page
     assert "cell &lt;b&gt;&amp;&#x27;&quot;x" in page
     assert "No validation session" in page  # none inside or beside this copy

@@ -23,7 +23,7 @@ CHROMIUM = Path("/usr/bin/chromium")
 
 @pytest.fixture(scope="module")
 def solved(rendered_session, held_out_session, tmp_path_factory):
-    """The rendered frames as if imported (sources name im_<k>.png) plus one frame whose pose
+    """The rendered frames as if imported (their records name im_<k>.png) plus one frame whose pose
     is 20 mm off (rejected), solved; a validation session beside it."""
     from armcal.capture.store.session import SessionWriter, load_session
 
@@ -32,11 +32,11 @@ def solved(rendered_session, held_out_session, tmp_path_factory):
     writer = SessionWriter.create(root / "session", old.header, old.intrinsics)
     for f in old.frames:
         writer.add_frame((rendered_session / f.image).read_bytes(), f.T_base_tcp,
-                         source=f"poses.csv line {f.index + 1}; image im_{f.index}.png")
+                         source=f"poses.csv line {f.index + 1}", image_name=f"im_{f.index}.png")
     bad = old.frames[2]
     writer.add_frame((rendered_session / bad.image).read_bytes(),
                      bad.T_base_tcp @ T_from_rotvec([0, 0, 0], [0.02, 0, 0]),
-                     source="poses.csv line 99; image wrong_pose.png")
+                     source="poses.csv line 99", image_name="wrong_pose.png")
     shutil.copytree(held_out_session, root / "validation")
     result = runner.invoke(app, ["solve", str(root / "session"), "--bootstrap", "0", "--folds",
                                  "3", "--fix-intrinsics", "--link-to-optical", "rep103"])
@@ -45,9 +45,10 @@ def solved(rendered_session, held_out_session, tmp_path_factory):
 
 
 def _report(session, tmp_path, name, **kwargs):
-    from armcal.capture.report.gather import write_report
+    from armcal.capture.report.folder import write_report
+    from armcal.capture.workflows.report_data import gather
 
-    index = write_report(session, out_dir=tmp_path / name, **kwargs)
+    index = write_report(gather(session, **kwargs), tmp_path / name)
     return index, index.read_text(encoding="utf-8")
 
 
