@@ -34,6 +34,7 @@ import time
 import numpy as np
 
 from armcal.core.transforms import rotation_angle_between
+from armcal.solver.analysis import analyse
 from armcal.solver.initial_guess import initial_guess
 from armcal.solver.model_choice import choose_pose_model
 from armcal.solver.priors import FACTORY_INTRINSICS_PRIOR
@@ -70,7 +71,7 @@ def run_cell(seed: int, cfg: SceneConfig, resamples: int) -> dict:
     t0 = time.perf_counter()
     robust = solve(problem, ARMCAL, guess=guess)
     choice = choose_pose_model(problem, robust, folds=5, seed=seed)
-    res = choice.result
+    res = choice.fit
     boot = bootstrap(choice.problem, res, n_resamples=resamples, seed=seed, workers=2)
     seconds = time.perf_counter() - t0
     axis = boot.transforms[res.setup.camera_transform]
@@ -84,10 +85,10 @@ def run_cell(seed: int, cfg: SceneConfig, resamples: int) -> dict:
             "sd_mm": sd_t, "sd_deg": sd_r, "ratio": e_t / sd_t, "ratio_rot": e_r / sd_r,
             "plain_mm": camera_error(plain.hand_eye.T_mount_camera, truth)[0],
             "park_mm": camera_error(guess.candidates["PARK"].T_mount_camera, truth)[0],
-            "robot_mm": robust.robot_sigma_translation_m * 1e3, "seconds": seconds,
+            "robot_mm": robust.robot_sigma.translation_m * 1e3, "seconds": seconds,
             "model": "reported" if choice.chosen == "poses as reported" else "corrections",
             "corr_mm": camera_error(robust.hand_eye.T_mount_camera, truth)[0],
-            "warnings": len(res.warnings)}
+            "warnings": len(analyse(choice.problem, res).findings + choice.findings)}
 
 
 def main() -> None:

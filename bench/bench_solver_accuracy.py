@@ -63,7 +63,7 @@ def run_scene(problem, truth, frames_crb, free_intrinsics=False, extra=()):
     res = solve(problem, guess=guess)
     out["time"] = time.perf_counter() - t
     out["armcal"] = err(res.hand_eye.T_mount_camera, truth)
-    out["rejected"] = {r.frame_id for r in res.rejected_frames}
+    out["rejected"] = {r.frame for r in res.frames.rejected}
     out["result"] = res
     for name, cost in (("trimmed", "trimmed"), ("plain LSQ", "plain")):
         fit = solve(problem, SolveOptions(cost=cost), guess=guess)

@@ -39,7 +39,7 @@ def main() -> None:
             cpu.append(time.process_time() - c)
         print(f"solve {label:<17} median {np.median(wall) * 1e3:6.1f} ms wall "
               f"(min {np.min(wall) * 1e3:6.1f}), {np.median(cpu) * 1e3:6.1f} ms CPU, "
-              f"{res.iterations} iterations")
+              f"{res.convergence.iterations} iterations")
     res = solve(problem)
     times, cpus = [], []
     for rep in range(3):

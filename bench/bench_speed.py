@@ -211,7 +211,7 @@ result = solve(problem, SolveOptions(estimate_robot_sigma=estimate))
 t_solve = time.perf_counter() - t
 choice = choose_pose_model(problem, result, folds=5)
 t_cv = time.perf_counter() - t - t_solve
-bootstrap(choice.problem, choice.result, n_resamples=100, workers=2)
+bootstrap(choice.problem, choice.fit, n_resamples=100, workers=2)
 t_boot = time.perf_counter() - t - t_solve - t_cv
 print(json.dumps({"solve": t_solve, "cv": t_cv, "boot": t_boot,
                   "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,

@@ -38,6 +38,7 @@ from scipy.spatial.transform import Rotation
 from armcal.core.frames import T_camera_board
 from armcal.core.transforms import make_T, rotation_angle_between
 from armcal.drivers.sim.render import render_board
+from armcal.solver.analysis import analyse
 from armcal.solver.board import board_from_dict
 from armcal.solver.camera_model import Intrinsics
 from armcal.solver.detection.apriltag import TAG_REFINERS, find_tags
@@ -241,8 +242,8 @@ def run_cell(seed: int, setup: str, name: str, board, frames: int, resamples: in
     sd_deg = float(np.linalg.norm(axis.rotation_std_deg))
     return {**row, "used": len(res.used_frames), "err_mm": err_mm, "sd_mm": sd_mm,
             "ratio": err_mm / sd_mm, "err_deg": err_deg, "sd_deg": sd_deg,
-            "ratio_rot": err_deg / sd_deg, "sigma_px": res.corner_sigma_px,
-            "weak": ", ".join(res.observability.weak_parameters) or "-"}
+            "ratio_rot": err_deg / sd_deg, "sigma_px": res.corner_sigma_weight_px,
+            "weak": ", ".join(analyse(p, res).observability.weak_parameters) or "-"}
 
 
 def cells_section(args) -> None:

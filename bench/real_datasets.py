@@ -100,7 +100,8 @@ def report(label: str, session: Path, request: SolveRequest, out: Path) -> list[
     held = held_out_rms(problem, {"armcal": armcal_options,
                                   "armcal_reported": exact_pose_options(armcal_options),
                                   "plain": PLAIN_FIXED})
-    model = cal.solver.pose_model or {"chosen": "pose corrections (not compared)"}
+    chosen = cal.solver.robot_pose_model
+    model = {"chosen": "pose corrections (not compared)"} if chosen is None else vars(chosen)
     robot = cal.robot_error
     lines = [f"{label}:",
              f"  {name} t = ({', '.join(f'{v:.1f}' for v in t)}) mm "

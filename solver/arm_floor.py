@@ -11,8 +11,8 @@ from __future__ import annotations
 import numpy as np
 
 from armcal.core.frames import Setup
+from armcal.solver.fit import Fit
 from armcal.solver.priors import robot_preset
-from armcal.solver.result import CalibrationResult
 from armcal.solver.state_index import N_TRANSFORMS_AND_SCALE, StateIndex
 
 
@@ -24,7 +24,7 @@ def parent_frame_of(name: str) -> str:
 MIN_LEVER_M = 0.3  #: shortest base-to-work-area distance (m) in the floor's angle rule
 
 
-def floor_of(result: CalibrationResult) -> tuple[float, float] | None:
+def floor_of(result: Fit) -> tuple[float, float] | None:
     """The arm's common-mode error floor (m, rad per axis), robust cost only.
 
     Kinematic errors are smooth in the pose: nearby poses share most of them, the data cannot

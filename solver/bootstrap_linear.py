@@ -22,9 +22,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from armcal.solver.fit import Fit
 from armcal.solver.lsq import free_indices, residuals_and_jacobian
 from armcal.solver.residuals import start_vector
-from armcal.solver.result import CalibrationResult
 from armcal.solver.robot_sigma import RobotSigma
 from armcal.solver.segments import frame_gram, row_slots
 from armcal.solver.state_index import StateIndex
@@ -78,7 +78,7 @@ class Linearised:
         return out
 
 
-def linearise(problem, result: CalibrationResult) -> Linearised:
+def linearise(problem, result: Fit) -> Linearised:
     """The result's problem linearised at its solution (its frames, masks, costs, priors)."""
     from armcal.solver.refine import build_layout
 
@@ -86,7 +86,7 @@ def linearise(problem, result: CalibrationResult) -> Linearised:
     robust = opt.cost == "robust"
     frames = list(result.frame_indices)
     masks = dict(zip(frames, result.point_masks, strict=True))
-    L = build_layout(problem, frames, masks, opt, result.corner_sigma_px,
+    L = build_layout(problem, frames, masks, opt, result.corner_sigma_weight_px,
                      result.robot_sigma or UNUSED_ROBOT_SIGMA, he.intrinsics, robust,
                      result.priors, result.intrinsics_refined)
     theta = start_vector(L, he.T_mount_camera, he.T_mount_board, he.square_size,
@@ -104,7 +104,7 @@ def linearise(problem, result: CalibrationResult) -> Linearised:
     return Linearised(L, theta, gidx, H, g, Jp.T @ Jp, Jp.T @ rp)
 
 
-def one_step_resamples(problem, result: CalibrationResult, samples: list[np.ndarray]
+def one_step_resamples(problem, result: Fit, samples: list[np.ndarray]
                        ) -> np.ndarray:
     """(B, 13) parameters ``[t_X, r_X, t_Y, r_Y, s (m)]`` (``StateIndex.transforms_and_scale``)
     of every resample (indices into the result's used frames), one Gauss-Newton step each from
@@ -118,7 +118,7 @@ def one_step_resamples(problem, result: CalibrationResult, samples: list[np.ndar
     return out
 
 
-def one_step_models(problem, result: CalibrationResult, train: list[np.ndarray]) -> list:
+def one_step_models(problem, result: Fit, train: list[np.ndarray]) -> list:
     """The HandEye (transforms, square size, intrinsics) of one Gauss-Newton step from the
     solution without the frames outside each ``train`` (positions in the result's used
     frames): a fold's solution to first order, for cross-validation."""

@@ -10,56 +10,54 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
 from armcal.core.errors import ArmcalError
+from armcal.core.schema import stored
+from armcal.solver.fit import Fit
 from armcal.solver.problem import CalibrationProblem
-from armcal.solver.result import CalibrationResult
 from armcal.solver.validation import frame_errors
 
 
 @dataclass(frozen=True)
 class CrossValidation:
-    """Held-out and in-sample RMS (px and mm at the board), per fold and per held-out frame."""
+    """Held-out and in-sample RMS (px and mm at the board), per fold and per held-out frame
+    (the calibration file's ``cross_validation``)."""
 
-    folds: int
-    held_out_rms_px: float
-    held_out_rms_mm: float
-    in_sample_rms_px: float
-    per_fold_held_out_rms_px: tuple[float, ...]
-    per_frame_held_out_rms_px: dict
-    failed_folds: tuple[str, ...]
+    folds: int = stored()
+    held_out_rms_px: float = stored(decimals=5)
+    held_out_rms_mm: float = stored(decimals=5)
+    in_sample_rms_px: float = stored(decimals=5)
+    per_fold_held_out_rms_px: tuple[float, ...] = stored(decimals=5)
+    per_frame_held_out_rms_px: dict[str, float] = stored(decimals=4)
+    failed_folds: tuple[str, ...] = stored()
+    file_derived: ClassVar[tuple[str, ...]] = ("measures",)
 
-    def to_dict(self) -> dict:
-        return {"folds": self.folds, "held_out_rms_px": round(self.held_out_rms_px, 5),
-                "held_out_rms_mm": round(self.held_out_rms_mm, 5),
-                "in_sample_rms_px": round(self.in_sample_rms_px, 5),
-                "per_fold_held_out_rms_px": [round(v, 5) for v in self.per_fold_held_out_rms_px],
-                "per_frame_held_out_rms_px": {k: round(v, 4) for k, v in
-                                              self.per_frame_held_out_rms_px.items()},
-                "failed_folds": list(self.failed_folds),
-                "measures": "reprojection error of frames left out of the solve, predicted from "
-                            "their reported robot poses (px; mm at the board)"}
+    @property
+    def measures(self) -> str:
+        return ("reprojection error of frames left out of the solve, predicted from their "
+                "reported robot poses (px; mm at the board)")
 
 
-def fold_options(result: CalibrationResult):
+def fold_options(result: Fit):
     """The result's options for a fold's solve: the arm's error level the result estimated,
     held (re-estimating it in every fold cost 60 % of the cross-validation and moved the
     held-out RMS by 0.07 % on the realistic simulated cells; bench/bench_speed.py)."""
     opt = result.options
-    if not opt.estimate_robot_sigma or result.robot_sigma_translation_m is None:
+    if not opt.estimate_robot_sigma or result.robot_sigma is None:
         return opt
     return dataclasses.replace(opt, estimate_robot_sigma=False,
-                               robot_sigma_translation_m=result.robot_sigma_translation_m,
-                               robot_sigma_rotation_rad=result.robot_sigma_rotation_rad)
+                               robot_sigma_translation_m=result.robot_sigma.translation_m,
+                               robot_sigma_rotation_rad=result.robot_sigma.rotation_rad)
 
 
 #: ``cross_validate``'s ways of solving a fold.
 CV_METHODS = ("one-step", "re-solve")
 
 
-def cross_validate(problem: CalibrationProblem, result: CalibrationResult, folds: int = 5,
+def cross_validate(problem: CalibrationProblem, result: Fit, folds: int = 5,
                    seed: int = 0, options=None, method: str | None = None) -> CrossValidation:
     """k-fold cross-validation over the frames ``result`` used (seeded fold assignment; the
     same folds for any result with the same number of used frames).
@@ -123,8 +121,9 @@ def cross_validate(problem: CalibrationProblem, result: CalibrationResult, folds
     if not sq_px:
         raise ArmcalError("cross-validation: every fold failed to solve: " + "; ".join(failed))
     return CrossValidation(k, float(np.sqrt(np.mean(np.concatenate(sq_px)))),
-                           float(np.sqrt(np.mean(np.concatenate(sq_mm)))), float(result.rms_px),
-                           tuple(per_fold), per_frame, tuple(failed))
+                           float(np.sqrt(np.mean(np.concatenate(sq_mm)))),
+                           float(result.residuals.rms_px), tuple(per_fold), per_frame,
+                           tuple(failed))
 
 
 def _check_fold(problem: CalibrationProblem, train: list[int]) -> None:

@@ -1,4 +1,4 @@
-"""What a user must be told about a solution, one line each (``CalibrationResult.warnings``).
+"""What a user must be told about a fit, one line each (``Analysis.findings``).
 
 - the arm's pose error is far above its preset (its absolute accuracy is worse than assumed), or,
   with the level held, the pose corrections reach several prior sigmas;
@@ -22,11 +22,11 @@ STRONG_CORRELATION = 0.9
 INTRINSICS_Z = 2.0
 
 
-def _robot(result, sigma_limited: bool) -> list[str]:
-    if result.robot_sigma_translation_m is None or result.robot_sigma_preset is None:
+def _robot(result) -> list[str]:
+    if result.robot_sigma is None or result.robot_sigma_preset is None:
         return []
     pt, pr = result.robot_sigma_preset.translation_m, result.robot_sigma_preset.rotation_rad
-    et, er = result.robot_sigma_translation_m, result.robot_sigma_rotation_rad
+    et, er = result.robot_sigma.translation_m, result.robot_sigma.rotation_rad
     model = result.options.robot_model
     out = []
     if result.robot_sigma_estimated:
@@ -37,7 +37,7 @@ def _robot(result, sigma_limited: bool) -> list[str]:
                        f"{ratio:.0f} times the '{model}' preset ({pt * 1e3:g} mm / "
                        f"{np.degrees(pr):g} deg): the arm is less accurate than assumed; the "
                        "error bars include the estimated level")
-        if sigma_limited:
+        if result.robot_sigma_limited:
             out.append("the arm's error level hit the estimate's sanity range (1000x the "
                        "preset either way): too few frames, or poses that do not determine it")
         return out
@@ -102,6 +102,6 @@ def _intrinsics(result) -> list[str]:
             "(--fix-intrinsics holds the given ones)"]
 
 
-def findings(result, sigma_limited: bool = False) -> tuple[str, ...]:
-    """Every finding about ``result`` (a CalibrationResult), one line each."""
-    return tuple(_robot(result, sigma_limited) + _square(result) + _intrinsics(result))
+def findings(fit) -> tuple[str, ...]:
+    """Every finding about ``fit`` (a :class:`~armcal.solver.fit.Fit`), one line each."""
+    return tuple(_robot(fit) + _square(fit) + _intrinsics(fit))

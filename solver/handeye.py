@@ -1,6 +1,6 @@
 """What a calibration says, in one type for both setups: :class:`HandEye`.
 
-The solver returns one (inside :class:`~armcal.solver.result.CalibrationResult`), the calibration
+The solver returns one (inside :class:`~armcal.solver.fit.Fit`), the calibration
 file stores and reads one, validation, the planner, the report and the simulated cell's truth all
 predict with one. Setup-neutral names (:mod:`armcal.core.frames`): ``T_mount_camera`` is
 ``T_base_camera`` (eye-to-hand) or ``T_tcp_camera`` (eye-in-hand); ``T_mount_board`` is

@@ -30,7 +30,7 @@ from armcal.solver.segments import blocks, frame_gram, row_slots, unblock
 
 
 @dataclass(frozen=True)
-class Fit:
+class LsqRun:
     """Outcome of one engine run.
 
     Attributes:
@@ -262,7 +262,7 @@ def free_indices(layout: Layout, fix_square_size: bool, fix_k3: bool = False) ->
 
 def fit(layout: Layout, theta0: np.ndarray, gidx: np.ndarray, loss: str | None = None,
         loss_scale: float = 3.0, max_nfev: int = 100, rows=None, jacobian: bool = True,
-        tol: float = 1e-10, robust_prior: bool = False) -> Fit:
+        tol: float = 1e-10, robust_prior: bool = False) -> LsqRun:
     """Minimise over ``theta[gidx]`` from ``theta0`` (corrections eliminated when the layout
     has them). ``loss`` applies to corner rows (and, with ``robust_prior``, to the pose prior
     rows too), ``loss_scale`` in sigma units; ``rows``
@@ -305,7 +305,7 @@ def fit(layout: Layout, theta0: np.ndarray, gidx: np.ndarray, loss: str | None =
     cov_d = None
     if Jw is not None and layout.corrections:
         cov_d = model.delta_cov_diag(g, Jw.T @ Jw)
-    return Fit(theta, bool(res.status > 0), str(res.message), int(res.nfev), int(res.njev or 0),
+    return LsqRun(theta, bool(res.status > 0), str(res.message), int(res.nfev), int(res.njev or 0),
                c0, c1, Jw, w, cov_d)
 
 
@@ -318,7 +318,7 @@ def trimmed_rms(errors_px: np.ndarray, trim: float) -> float:
 
 
 def fit_trimmed(layout: Layout, theta0: np.ndarray, gidx: np.ndarray, trim: float = 0.2,
-                max_steps: int = 30, max_nfev: int = 100) -> tuple[Fit, np.ndarray, int]:
+                max_steps: int = 30, max_nfev: int = 100) -> tuple[LsqRun, np.ndarray, int]:
     """Minimise :func:`trimmed_rms` over ``theta[gidx]`` by concentration steps.
 
     Returns the last fit, the (P,) mask of the corners kept at the solution, and the number of
@@ -348,11 +348,11 @@ def fit_trimmed(layout: Layout, theta0: np.ndarray, gidx: np.ndarray, trim: floa
             layout.prior_index.size)])
         f = fit(layout, theta, gidx, None, max_nfev=max_nfev, rows=rows)
         theta = f.theta
-        total = f if total is None else Fit(f.theta, f.converged, f.message,
+        total = f if total is None else LsqRun(f.theta, f.converged, f.message,
                                             total.nfev + f.nfev, total.iterations + f.iterations,
                                             0, 0, f.jacobian, f.weights)
     end = trimmed_rms(corner_errors_px(layout, theta), trim)
-    out = Fit(theta, total.converged, total.message, total.nfev, total.iterations, start, end,
+    out = LsqRun(theta, total.converged, total.message, total.nfev, total.iterations, start, end,
               total.jacobian, total.weights)
     return out, best_share(theta), n_steps
 

@@ -21,6 +21,7 @@ import numpy as np
 
 from armcal.core.errors import DegenerateDataError
 from armcal.core.rotations import rotvec_from_matrix
+from armcal.core.schema import stored
 from armcal.solver.problem import CalibrationProblem
 
 MIN_CORNERS = 6
@@ -42,13 +43,13 @@ class ObservabilityReport:
         notes: one-line findings.
     """
 
-    n_frames: int
-    max_rotation_deg: float
-    axis_spread_deg: float
-    condition_number: float | None = None
-    inflation: dict | None = None
-    weak_parameters: tuple[str, ...] = ()
-    notes: tuple[str, ...] = ()
+    n_frames: int = stored()
+    max_rotation_deg: float = stored(decimals=3)
+    axis_spread_deg: float = stored(decimals=3)
+    condition_number: float | None = stored(significant=4, default=None)
+    inflation: dict | None = stored(transient=True, default=None)
+    weak_parameters: tuple[str, ...] = stored(default=())
+    notes: tuple[str, ...] = stored(default=())
 
 
 def relative_rotations(T_base_tcp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

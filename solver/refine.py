@@ -1,7 +1,8 @@
 """Refinement of the unknowns (two transforms, square size, optionally the intrinsics) over every
 corner of every frame (docs/method.md, "Cost" and "Robot error").
 
-``solve(problem, options) -> CalibrationResult`` runs: pre-solve observability checks, PnP and the
+``solve(problem, options) -> Fit`` (:class:`~armcal.solver.fit.Fit`; its diagnostics are
+:func:`armcal.solver.analysis.analyse`'s) runs: pre-solve observability checks, PnP and the
 closed-form start, then the chosen cost:
 
 - ``robust`` (default): a least-squares start with robot poses exact, then robust least squares
@@ -21,15 +22,13 @@ factory prior when refined (:mod:`armcal.solver.priors`).
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 
-from armcal.core.transforms import rotation_angle_between
 from armcal.solver.blas_threads import single_threaded
-from armcal.solver.findings import findings
+from armcal.solver.fit import CornerNote, Fit, FrameNote
+from armcal.solver.fit_builder import build_fit
 from armcal.solver.initial_guess import InitialGuess, initial_guess
-from armcal.solver.lsq import Fit, fit, fit_trimmed, free_indices
+from armcal.solver.lsq import LsqRun, fit, fit_trimmed, free_indices
 from armcal.solver.observability import check_problem
 from armcal.solver.priors import DEFAULT_SQUARE_TOLERANCE, Priors, global_prior_rows
 from armcal.solver.problem import CalibrationProblem, SolveOptions
@@ -43,8 +42,6 @@ from armcal.solver.residuals import (
     start_vector,
     transforms_of,
 )
-from armcal.solver.result import CalibrationResult, RejectedFrame, RejectedPoint
-from armcal.solver.result_builder import build_result
 from armcal.solver.robot_error import estimate_robot_sigma
 from armcal.solver.robot_sigma import RobotSigma
 
@@ -94,8 +91,8 @@ class _Run:
         self.n_start = len(self.frames)
         self.masks = {i: np.ones(problem.observations[i].corner_ids.size, bool)
                       for i in self.frames}
-        self.rej_frames = [RejectedFrame(fid, why) for fid, why in guess.rejected_frames]
-        self.rej_points: list[RejectedPoint] = []
+        self.rej_frames = [FrameNote(fid, why) for fid, why in guess.rejected_frames]
+        self.rej_points: list[CornerNote] = []
         self.outlier_stats: list = []
         self.sigma_px = opt.corner_sigma_px or max(guess.corner_sigma_px, 1e-3)
         self.robot_sigma = opt.robot_sigma
@@ -115,7 +112,7 @@ class _Run:
     def gidx(self, L: Layout) -> np.ndarray:
         return free_indices(L, self.opt.fix_square_size, not self.opt.refine_k3)
 
-    def fit(self, corrections: bool = True, loss: str | None = "robust") -> tuple[Layout, Fit]:
+    def fit(self, corrections: bool = True, loss: str | None = "robust") -> tuple[Layout, LsqRun]:
         L = self.layout(corrections)
         d0 = np.array([self.delta[i] for i in self.frames]) if corrections else None
         theta0 = start_vector(L, self.X, self.Y, self.s, d0)
@@ -130,7 +127,7 @@ class _Run:
             self.delta.update(zip(self.frames, corrections_of(L, f.theta), strict=True))
         return L, f
 
-    def estimate_sigma(self, L: Layout, f: Fit, robust: bool) -> bool:
+    def estimate_sigma(self, L: Layout, f: LsqRun, robust: bool) -> bool:
         """Re-estimate the robot sigmas from fit ``f``; True when they changed (> 3 %)."""
         d_prime = f.theta[L.index.corrections].reshape(-1, 6)
         est = estimate_robot_sigma(d_prime, f.delta_cov_diag, L.robot_sigma,
@@ -142,7 +139,7 @@ class _Run:
         self.robot_sigma = new
         return changed
 
-    def settle_sigma(self, L: Layout, f: Fit, robust: bool) -> tuple[Layout, Fit]:
+    def settle_sigma(self, L: Layout, f: LsqRun, robust: bool) -> tuple[Layout, LsqRun]:
         for _ in range(SIGMA_ROUNDS):
             if not self.estimate_sigma(L, f, robust):
                 break
@@ -166,14 +163,14 @@ class _Run:
         need = min(MIN_CORNERS, self.problem.board.n_corners)  # a single tag has 4
         for i in [i for i in self.frames if self.masks[i].sum() < need]:
             self.frames.remove(i)
-            self.rej_frames.append(RejectedFrame(self.problem.observations[i].frame_id,
+            self.rej_frames.append(FrameNote(self.problem.observations[i].frame_id,
                                                  f"fewer than {need} corners left after "
                                                  "rejection"))
         check_problem(self.problem, frames=self.frames)
         return True
 
 
-def _robust(run: _Run) -> tuple[Layout, Fit]:
+def _robust(run: _Run) -> tuple[Layout, LsqRun]:
     opt = run.opt
     run.fit(corrections=False, loss=None)             # robot poses exact: a good start
     run.robust_prior = True                           # a pose 20 mm off must not pull it
@@ -199,7 +196,7 @@ def _robust(run: _Run) -> tuple[Layout, Fit]:
 
 
 def solve(problem: CalibrationProblem, options: SolveOptions | None = None,
-          guess: InitialGuess | None = None) -> CalibrationResult:
+          guess: InitialGuess | None = None) -> Fit:
     """Calibrate: the two transforms and the square size that best explain every corner.
 
     Raises :class:`~armcal.core.errors.DegenerateDataError` when the data cannot determine
@@ -209,9 +206,9 @@ def solve(problem: CalibrationProblem, options: SolveOptions | None = None,
 
 
 def _solve(problem: CalibrationProblem, options: SolveOptions | None,
-           guess: InitialGuess | None) -> CalibrationResult:
+           guess: InitialGuess | None) -> Fit:
     opt = options or SolveOptions()
-    base_report = check_problem(problem)
+    check_problem(problem)  # degenerate data refused before anything is solved
     guess = guess or initial_guess(problem)
     run = _Run(problem, opt, guess, make_priors(problem, opt))
     rows = None
@@ -225,17 +222,11 @@ def _solve(problem: CalibrationProblem, options: SolveOptions | None,
                                      max_nfev=opt.max_nfev)
             for p in np.flatnonzero(~keep):
                 k = int(L.frame_index[p])
-                run.rej_points.append(RejectedPoint(
+                run.rej_points.append(CornerNote(
                     L.frame_ids[k], int(L.corner_ids[p]),
                     f"among the worst {opt.trim_fraction:.0%} of corners (trimmed cost)"))
             rows = np.flatnonzero(np.repeat(keep, 2))
         else:
             f = fit(L, theta0, run.gidx(L), None, max_nfev=opt.max_nfev)
         run.nfev, run.iters = f.nfev, f.iterations
-    X0 = guess.T_mount_camera
-    result = build_result(problem, opt, guess, L, f, rows, run, base_report)
-    shift_mm = float(np.linalg.norm(result.hand_eye.T_mount_camera[:3, 3] - X0[:3, 3]) * 1e3)
-    shift_deg = float(np.degrees(rotation_angle_between(result.hand_eye.T_mount_camera, X0)))
-    result = dataclasses.replace(result, start_shift_mm=shift_mm, start_shift_deg=shift_deg,
-                                 initial_guess=guess)
-    return dataclasses.replace(result, warnings=findings(result, run.sigma_limited))
+    return build_fit(problem, opt, guess, L, f, rows, run)

@@ -19,8 +19,8 @@ import numpy as np
 
 from armcal.core.frames import tool_pose
 from armcal.core.transforms import invert_T, rotvec_of
+from armcal.solver.fit import CornerNote, FrameNote
 from armcal.solver.residuals import Layout, transforms_of
-from armcal.solver.result import RejectedFrame, RejectedPoint
 from armcal.solver.state_index import StateIndex
 
 
@@ -40,7 +40,7 @@ def frame_stats(L: Layout, r: np.ndarray):
 @dataclass(frozen=True)
 class Rejections:
     """One round's new rejections: frames (observation index, z, median z, RMS px) and
-    corners (observation index, corner id, RejectedPoint)."""
+    corners (observation index, corner id, CornerNote)."""
 
     frames: list
     points: list
@@ -97,7 +97,7 @@ def find_outliers(L: Layout, r: np.ndarray, frames: list[int], opt, n_start: int
         if len(new_points) >= total_budget:
             break
         taken[k] += 1
-        new_points.append((frames[k], int(L.corner_ids[p]), RejectedPoint(
+        new_points.append((frames[k], int(L.corner_ids[p]), CornerNote(
             L.frame_ids[k], int(L.corner_ids[p]), f"residual {dist_sigma[p] * L.sigma_px:.2f} px"
             f" ({dist_sigma[p]:.1f} sigma > {opt.point_outlier_threshold:g})")))
     return Rejections(new_frames, new_points)
@@ -114,7 +114,7 @@ def pose_disagreement(problem, theta, guess, i: int) -> tuple[float, float]:
     return float(np.linalg.norm(E[:3, 3]) * 1e3), float(np.rad2deg(np.linalg.norm(rotvec_of(E))))
 
 
-def frame_reasons(problem, theta, guess, stats, sigma_px: float) -> list[RejectedFrame]:
+def frame_reasons(problem, theta, guess, stats, sigma_px: float) -> list[FrameNote]:
     """Rejected frames with their reason and kind, measured at the final solution (the round
     that flagged a frame may still have been pulled by the other outliers)."""
     out = []
@@ -130,6 +130,6 @@ def frame_reasons(problem, theta, guess, stats, sigma_px: float) -> list[Rejecte
             kind = (f"bad corners: the frame does not fit even alone ({alone:.2f} px RMS; "
                     "misdetection or blur?); its pose differs by "
                     f"{dt:.1f} mm / {dr:.2f} deg")
-        out.append(RejectedFrame(o.frame_id, f"residual {z:.1f} sigma vs median {med:.2f} "
+        out.append(FrameNote(o.frame_id, f"residual {z:.1f} sigma vs median {med:.2f} "
                                              f"(RMS {rms:.2f} px): {kind}"))
     return out

@@ -14,7 +14,7 @@
   ``delta'`` in units of their prior sigma, six per frame (``rho`` then ``phi``).
 
 The first ``n_global`` entries are the global parameters; the result's ``parameters`` and
-``covariance`` (:class:`armcal.solver.result.CalibrationResult`) use the same positions (in
+``covariance`` (:class:`armcal.solver.fit.Fit`) use the same positions (in
 physical units: the square size in m, intrinsics in px), so the class attributes index them too.
 """
 

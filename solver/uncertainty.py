@@ -25,16 +25,17 @@ from scipy.spatial.transform import Rotation
 
 from armcal.core.errors import ArmcalError, DegenerateDataError
 from armcal.core.frames import Setup
+from armcal.core.schema import stored
 from armcal.core.workers import exit_with_parent
 from armcal.solver.arm_floor import floor_covariance, parent_frame_of
 from armcal.solver.arm_floor import floor_of as _floor_of
 from armcal.solver.bootstrap_linear import UNUSED_ROBOT_SIGMA, one_step_resamples
+from armcal.solver.fit import Fit
 from armcal.solver.lsq import fit, fit_trimmed, free_indices
 from armcal.solver.observability import check_problem
 from armcal.solver.problem import CalibrationProblem
 from armcal.solver.refine import build_layout
 from armcal.solver.residuals import left_jacobian, start_vector
-from armcal.solver.result import CalibrationResult
 from armcal.solver.state_index import N_TRANSFORMS_AND_SCALE, StateIndex
 
 BOOTSTRAP_MEASURES = ("bootstrap over whole frames: sampling error from corner noise and the "
@@ -53,53 +54,54 @@ JACOBIAN_MEASURES = ("linearised covariance from the Jacobian at the solution: s
 
 @dataclass(frozen=True)
 class AxisStd:
-    """Per-axis standard deviations of one transform.
+    """Per-axis standard deviations of one transform (a section of the calibration file).
 
     Attributes:
         translation_std_mm: (3,) along the parent frame's axes.
         rotation_std_deg: (3,) small-angle rotation about the parent frame's axes.
-        frame: which axes (e.g. ``"base"``).
+        axes: which axes, in words (e.g. ``"base frame"``).
         matrix_std: (4, 4) Monte-Carlo elementwise std of the 4x4 matrix (translation column in
             metres, rotation entries dimensionless).
     """
 
-    translation_std_mm: np.ndarray
-    rotation_std_deg: np.ndarray
-    frame: str
-    matrix_std: np.ndarray
+    translation_std_mm: np.ndarray = stored(decimals=4, shape=(3,))
+    rotation_std_deg: np.ndarray = stored(decimals=5, shape=(3,))
+    axes: str = stored()
+    matrix_std: np.ndarray = stored(decimals=8, shape=(4, 4))
 
 
 @dataclass(frozen=True)
 class Uncertainty:
-    """Uncertainty of a solution.
+    """Uncertainty of a solution (the calibration file's ``uncertainty`` and
+    ``uncertainty_jacobian``: what is not written there is ``transient``, None when read back).
 
     Attributes:
+        transforms: transform name -> :class:`AxisStd` (keys of the section itself).
+        square_size_std_mm: std of the square size (mm).
         method: ``"bootstrap"`` or ``"jacobian"``.
         measures: what the numbers measure, in words.
-        transforms: transform name -> :class:`AxisStd`.
-        square_size_std_mm: std of the square size (mm).
+        n_resamples, n_failed: bootstrap resamples requested and failed (degenerate or not
+            solved; None for jacobian).
+        seed: the bootstrap's seed (None for jacobian).
         parameter_std: (13,) std of the 13 numbers (m, rad (rotation-vector components), m).
         covariance: (13, 13) covariance of ``[t_X, dtheta_X, t_Y, dtheta_Y, s]`` (m, rad
             small-angle about parent axes, m).
-        n_resamples, n_failed: bootstrap resamples requested and failed (degenerate or not
-            solved; 0 for jacobian).
         n_outlying: resamples left out of the covariance as more than ``OUTLYING_SD`` robust
             sds from the median (see there).
-        seed: the seed used.
         floor: the arm's common-mode floor (m, rad per axis) included, or None.
     """
 
-    method: str
-    measures: str
-    transforms: dict
-    square_size_std_mm: float
-    parameter_std: np.ndarray
-    covariance: np.ndarray
-    n_resamples: int = 0
-    n_failed: int = 0
-    n_outlying: int = 0
-    seed: int | None = None
-    floor: tuple[float, float] | None = None
+    transforms: dict[str, AxisStd] = stored(inline=r"T_[A-Za-z0-9]+_[A-Za-z0-9]+")
+    square_size_std_mm: float = stored(decimals=5)
+    method: str = stored()
+    measures: str = stored()
+    n_resamples: int | None = stored(omit_none=True, default=None)
+    n_failed: int | None = stored(omit_none=True, default=None)
+    seed: int | None = stored(omit_none=True, default=None)
+    parameter_std: np.ndarray | None = stored(transient=True, default=None, compare=False)
+    covariance: np.ndarray | None = stored(transient=True, default=None, compare=False)
+    n_outlying: int = stored(transient=True, default=0)
+    floor: tuple[float, float] | None = stored(transient=True, default=None)
 
 
 def monte_carlo_matrix_std(params6: np.ndarray, cov6: np.ndarray, n: int,
@@ -183,12 +185,13 @@ def _summarise(method, measures, setup, params13, samples13, cov_param, n_mc, rn
                         strict=True):
         d = np.sqrt(np.maximum(np.diag(cov_axes)[sl], 0.0))
         mc = monte_carlo_matrix_std(params13[sl], cov_param[sl, sl], n_mc, rng)
-        out[name] = AxisStd(d[:3] * 1e3, np.rad2deg(d[3:]), parent_frame_of(name), mc)
-    return Uncertainty(method, measures, out, float(np.sqrt(max(cov_axes[12, 12], 0.0)) * 1e3),
-                       np.sqrt(np.maximum(np.diag(cov_param), 0.0)), cov_axes, floor=floor, **kw)
+        out[name] = AxisStd(d[:3] * 1e3, np.rad2deg(d[3:]), f"{parent_frame_of(name)} frame", mc)
+    return Uncertainty(out, float(np.sqrt(max(cov_axes[12, 12], 0.0)) * 1e3), method, measures,
+                       parameter_std=np.sqrt(np.maximum(np.diag(cov_param), 0.0)),
+                       covariance=cov_axes, floor=floor, **kw)
 
 
-def jacobian_uncertainty(result: CalibrationResult, n_monte_carlo: int = 4000,
+def jacobian_uncertainty(result: Fit, n_monte_carlo: int = 4000,
                          seed: int = 0) -> Uncertainty:
     """Per-axis stds from ``result.covariance`` (the Jacobian at the solution)."""
     if result.covariance is None:
@@ -205,14 +208,14 @@ def jacobian_uncertainty(result: CalibrationResult, n_monte_carlo: int = 4000,
 _WORKER: dict = {}
 
 
-def _init_worker(problem: CalibrationProblem, result: CalibrationResult,
+def _init_worker(problem: CalibrationProblem, result: Fit,
                  parent_pid: int | None = None) -> None:
     if parent_pid is not None:
         exit_with_parent(parent_pid)
     _WORKER["problem"], _WORKER["result"] = problem, result
 
 
-def resolve_resample(problem: CalibrationProblem, result: CalibrationResult,
+def resolve_resample(problem: CalibrationProblem, result: Fit,
                      sample: np.ndarray) -> np.ndarray | None:
     """Re-solve on the used frames picked by ``sample`` (indices into ``result.used_frames``,
     repeats allowed) the way the main solve did: the same cost (robust with pose corrections at
@@ -228,7 +231,7 @@ def resolve_resample(problem: CalibrationProblem, result: CalibrationResult,
     masks = {result.frame_indices[k]: result.point_masks[k] for k in set(sample.tolist())}
     robust = opt.cost == "robust"
     he = result.hand_eye
-    L = build_layout(problem, frames, masks, opt, result.corner_sigma_px,
+    L = build_layout(problem, frames, masks, opt, result.corner_sigma_weight_px,
                      result.robot_sigma or UNUSED_ROBOT_SIGMA, he.intrinsics, robust,
                      result.priors, result.intrinsics_refined)
     theta0 = start_vector(L, he.T_mount_camera, he.T_mount_board, he.square_size,
@@ -256,7 +259,7 @@ def _run_chunk(samples: list) -> list:
 BOOTSTRAP_METHODS = ("auto", "one-step", "re-solve")
 
 
-def bootstrap(problem: CalibrationProblem, result: CalibrationResult, n_resamples: int = 100,
+def bootstrap(problem: CalibrationProblem, result: Fit, n_resamples: int = 100,
               seed: int = 0, workers: int = 2, n_monte_carlo: int = 4000,
               progress=None, method: str = "auto") -> Uncertainty:
     """Bootstrap over whole frames: ``n_resamples`` resamples of the used frames with

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from armcal.capture.cli.export import (
+from armcal.capture.cli.options import (
     BASE_FRAME,
     BOARD_FRAME,
     CAMERA_FRAME,
@@ -15,7 +15,6 @@ from armcal.capture.cli.export import (
     FRAMES_CONFIG,
     LINK_TO_OPTICAL,
     TCP_FRAME,
-    frame_names_from,
 )
 from armcal.capture.cli.terminal import TerminalUI, handle_errors, say
 
@@ -70,31 +69,25 @@ def solve_cmd(
 ) -> None:
     """Solve a session: camera pose, board pose, square size, with error bars."""
     from armcal.capture.cli.summary import print_summary
-    from armcal.capture.store.calibration_file import save_calibration
-    from armcal.capture.store.calibration_frames import FrameNames
-    from armcal.capture.store.session import load_session
     from armcal.capture.workflows.offline import SolveRequest, solve_session
 
-    names = frame_names_from(FrameNames(), config, base=base_frame, flange=flange_frame,
-                             tcp=tcp_frame, camera_link=camera_link_frame,
-                             camera_optical=camera_frame, board=board_frame,
-                             link_to_optical=link_to_optical)
-
+    frames = {"base": base_frame, "flange": flange_frame, "tcp": tcp_frame,
+              "camera_link": camera_link_frame, "camera_optical": camera_frame,
+              "board": board_frame, "link_to_optical": link_to_optical}
     request = SolveRequest(cost=cost, fix_square_size=fix_square_size,
                            refine_intrinsics=refine_intrinsics, n_bootstrap=n_bootstrap,
                            seed=seed, workers=workers, robot_model=robot_model,
                            robot_sigma_mm=robot_sigma_mm, robot_sigma_deg=robot_sigma_deg,
                            estimate_robot_sigma=estimate_robot_sigma,
                            square_size_tolerance=square_tolerance, folds=folds,
-                           pose_model=pose_model, bootstrap_method=bootstrap_method)
-    target = out or Path(session_dir) / "calibration.yaml"
+                           pose_model=pose_model, bootstrap_method=bootstrap_method, out=out,
+                           frame_config=config, frame_options=frames)
+    target = request.target(session_dir)
     if Path(session_dir).is_dir():   # a missing session is named first (exit 2)
         _check_writable(target)
     outcome = solve_session(session_dir, request, TerminalUI())
-    calibration = outcome.calibration.with_session_facts(load_session(session_dir), names)
-    save_calibration(target, calibration)
-    print_summary(calibration)
-    say(f"wrote {target}")
+    print_summary(outcome.calibration)
+    say(f"wrote {outcome.written_to}")
 
 
 def _check_writable(target: Path) -> None:

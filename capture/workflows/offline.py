@@ -6,15 +6,18 @@ none prints. The CLI (``armcal import``, ``intrinsics``, ``solve``) only parses 
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from armcal.capture.store.calibration_file import CalibrationFile
+from armcal.capture.store.calibration_file import CalibrationFile, save_calibration
+from armcal.capture.store.calibration_frames import FrameNames
 from armcal.capture.store.session import software_versions
 from armcal.capture.store.yaml_io import save_intrinsics
 from armcal.capture.workflows.detection import detect_with_progress, load_session_checked
+from armcal.capture.workflows.frame_names import frame_names_from
 from armcal.capture.workflows.importing import import_images  # noqa: F401 (re-export)
 from armcal.capture.workflows.pairing import check_pairing
 from armcal.capture.workflows.problem import (
@@ -27,11 +30,12 @@ from armcal.capture.workflows.problem import (
 from armcal.capture.workflows.ui import UI, SilentUI
 from armcal.core.errors import ArmcalError, InputError
 from armcal.core.workers import default_workers
+from armcal.solver.analysis import Analysis
 from armcal.solver.detection.types import DetectorSettings
+from armcal.solver.fit import Fit
 from armcal.solver.intrinsics import IntrinsicsEstimate, estimate_intrinsics
 from armcal.solver.priors import FACTORY_INTRINSICS_PRIOR
 from armcal.solver.problem import SolveOptions
-from armcal.solver.result import CalibrationResult
 
 
 @dataclass(frozen=True)
@@ -94,6 +98,12 @@ class SolveRequest:
             for the trimmed cost), ``"one-step"`` or ``"re-solve"``
             (armcal.solver.uncertainty.bootstrap).
         frame_ids: solve only these frames (None: all).
+        out: where to write the calibration file (None: ``SESSION/calibration.yaml``);
+            ``write`` False writes nothing (library use).
+        frame_names, frame_config, frame_options: the ROS frame names the file is written
+            under: ``frame_names`` (None: the defaults), then a cell config's ``frame_names``,
+            then these (``base``, ``flange``, ``tcp``, ``camera_link``, ``camera_optical``,
+            ``board``, ``link_to_optical``; None keeps).
     """
 
     cost: str = "robust"
@@ -111,6 +121,15 @@ class SolveRequest:
     pose_model: str = "auto"
     bootstrap_method: str = "auto"
     frame_ids: frozenset[str] | None = field(default=None)
+    out: Path | None = None
+    write: bool = True
+    frame_names: FrameNames | None = None
+    frame_config: Path | None = None
+    frame_options: dict = field(default_factory=dict)
+
+    def target(self, session_dir: Path) -> Path:
+        """The calibration file this request writes."""
+        return Path(self.out) if self.out is not None else Path(session_dir) / "calibration.yaml"
 
     def __post_init__(self):
         if self.pose_model not in POSE_MODELS:
@@ -141,33 +160,44 @@ class SolveRequest:
 
 @dataclass(frozen=True)
 class SolveOutcome:
-    """A solved session: the calibration file's record, the solver's result, the problem."""
+    """A solved session: the calibration file's record (and where it was written: None when
+    the request wrote nothing), the fit, its analysis, the problem the fit refers to."""
 
     calibration: CalibrationFile
-    result: CalibrationResult
+    fit: Fit
+    analysis: Analysis
     problem: SessionProblem
+    written_to: Path | None = None
 
 
 def solve_session(session_dir: Path, request: SolveRequest | None = None,
                   ui: UI | None = None) -> SolveOutcome:
-    """Detect (cached), solve, bootstrap, cross-validate: the record ``armcal solve`` writes.
+    """Detect (cached), solve, analyse, bootstrap, cross-validate, and write the calibration
+    file (``request.target``; nothing when ``request.write`` is False).
 
     BLAS runs on one thread throughout: every matrix here is small or tall and thin, and the
     OpenBLAS that OpenCV bundles, left multi-threaded, made the closed-form start 3.5x slower
     (its threads are woken for each small product; bench/bench_speed.py)."""
     from armcal.solver.blas_threads import single_threaded
 
+    request = request or SolveRequest()
+    names = frame_names_from(request.frame_names or FrameNames(), request.frame_config,
+                             **request.frame_options)
     with single_threaded():
-        return _solve_session(session_dir, request, ui)
+        outcome = _solve_session(session_dir, request, ui or SilentUI(), names)
+    if not request.write:
+        return outcome
+    target = request.target(session_dir)
+    save_calibration(target, outcome.calibration)
+    return dataclasses.replace(outcome, written_to=target)
 
 
-def _solve_session(session_dir: Path, request: SolveRequest | None,
-                   ui: UI | None) -> SolveOutcome:
+def _solve_session(session_dir: Path, request: SolveRequest, ui: UI,
+                   names: FrameNames) -> SolveOutcome:
+    from armcal.solver.analysis import analyse
     from armcal.solver.refine import solve
     from armcal.solver.uncertainty import bootstrap, jacobian_uncertainty
 
-    request = request or SolveRequest()
-    ui = ui or SilentUI()
     session = load_session_checked(session_dir, ui)
     if not session.frames:
         raise InputError(f"{session_dir}: the session has no frames")
@@ -178,58 +208,59 @@ def _solve_session(session_dir: Path, request: SolveRequest | None,
         ui.warn(f"estimated intrinsics: {message}")
     options = request.options(sp.intrinsics_source == "estimated")
     with ui.progress("solving"):
-        result = solve(sp.problem, options)
-    problem, result, cv, cv_notes = _pose_model_and_cross_validation(sp.problem, result,
-                                                                     request, ui)
-    jac = jacobian_uncertainty(result, seed=request.seed) if result.covariance is not None \
-        else None
+        fit = solve(sp.problem, options)
+    problem, fit, cv, notes, pose_model = _pose_model_and_cross_validation(sp.problem, fit,
+                                                                           request, ui)
+    jac = jacobian_uncertainty(fit, seed=request.seed) if fit.covariance is not None else None
     boot = None
     if request.n_bootstrap > 0:
         workers = request.workers or default_workers()
         with ui.progress(f"bootstrap: {request.n_bootstrap} resamples on {workers} workers",
                          request.n_bootstrap) as update:
             try:
-                boot = bootstrap(problem, result, n_resamples=request.n_bootstrap,
+                boot = bootstrap(problem, fit, n_resamples=request.n_bootstrap,
                                  seed=request.seed, workers=workers, progress=update,
                                  method=request.bootstrap_method)
             except ArmcalError as exc:
                 if jac is None:
                     raise
-                cv_notes = (*cv_notes, f"{exc} (too few frames for resampling?): the error "
-                            "bars are the Jacobian's")
+                notes = (*notes, f"{exc} (too few frames for resampling?): the error "
+                         "bars are the Jacobian's")
+    analysis = analyse(problem, fit, pose_model=pose_model, cross_validation=cv,
+                       extra_findings=notes + cross_validation_findings(cv, fit))
     inputs = {"session": str(Path(session_dir)), "session_id": session.header.session_id,
               "session_content_hash": sp.content_hash,
               "detector_settings": DetectorSettings().key(), "seed": request.seed,
               "bootstrap_resamples": request.n_bootstrap,
               "nominal_square_size_mm": sp.problem.board.square_size * 1000,
               "software": software_versions(), **sp.provenance}
-    calibration = CalibrationFile.from_result(
-        result, bootstrap=boot, jacobian=jac, inputs=inputs,
-        intrinsics_source=sp.intrinsics_source, not_detected=sp.not_detected,
-        cross_validation=cv, extra_warnings=cv_notes + cross_validation_findings(cv, result))
-    # the TCP offset of the session's frame records and its cell, under the default frame names
-    return SolveOutcome(calibration.with_session_facts(session), result, sp)
+    calibration = CalibrationFile.of_solve(
+        fit, analysis, bootstrap=boot, jacobian=jac, inputs=inputs,
+        intrinsics_source=sp.intrinsics_source, not_detected=sp.not_detected)
+    # the TCP offset of the session's frame records, its cell, the frame names
+    return SolveOutcome(calibration.with_session_facts(session, names), fit, analysis, sp)
 
 
-def _pose_model_and_cross_validation(problem, result, request: SolveRequest, ui):
-    """(problem, result, cross-validation, notes): the robot pose model chosen by
-    cross-validation when the request allows it (the result and problem of the chosen model),
-    else the solve as it is with its own cross-validation."""
+def _pose_model_and_cross_validation(problem, fit: Fit, request: SolveRequest, ui):
+    """(problem, fit, cross-validation, notes, pose-model choice): the robot pose model chosen
+    by cross-validation when the request allows it (the fit and problem of the chosen model),
+    else the solve as it is with its own cross-validation (and no choice)."""
     from armcal.solver.model_choice import choose_pose_model
 
-    compare = request.pose_model == "auto" and result.cost != "plain"
-    folds, note = cross_validation_folds(request.folds, len(result.used_frames))
+    compare = request.pose_model == "auto" and fit.cost != "plain"
+    folds, note = cross_validation_folds(request.folds, len(fit.used_frames))
     if not compare or folds < 2:
-        cv, notes = run_cross_validation(problem, result, request.folds, request.seed, ui)
-        return problem, result, cv, notes
+        cv, notes = run_cross_validation(problem, fit, request.folds, request.seed, ui)
+        return problem, fit, cv, notes, None
     try:
         with ui.progress(f"robot pose model: {folds}-fold cross-validation of both"):
-            choice = choose_pose_model(problem, result, folds, request.seed)
+            choice = choose_pose_model(problem, fit, folds, request.seed)
     except ArmcalError as exc:
-        cv, notes = run_cross_validation(problem, result, request.folds, request.seed, ui)
-        return problem, result, cv, (*notes, f"robot pose model not compared: {exc}")
+        cv, notes = run_cross_validation(problem, fit, request.folds, request.seed, ui)
+        return problem, fit, cv, (*notes, f"robot pose model not compared: {exc}"), None
     ui.info(choice.note)
-    return choice.problem, choice.result, choice.cross_validation, (note,) if note else ()
+    notes = ((note,) if note else ()) + choice.findings
+    return choice.problem, choice.fit, choice.cross_validation, notes, choice.record
 
 
 #: Held-out RMS beyond this many times the in-sample RMS (and beyond HELD_OUT_MIN_PX) is
@@ -238,7 +269,7 @@ HELD_OUT_FACTOR = 3.0
 HELD_OUT_MIN_PX = 0.5
 
 
-def cross_validation_findings(cv, result) -> tuple[str, ...]:
+def cross_validation_findings(cv, fit: Fit) -> tuple[str, ...]:
     """A warning when frames left out are predicted much worse than the fit's residual says."""
     if cv is None or not cv.in_sample_rms_px:
         return ()
@@ -248,5 +279,5 @@ def cross_validation_findings(cv, result) -> tuple[str, ...]:
     return (f"frames left out of the solve are predicted to {cv.held_out_rms_px:.2f} px RMS, "
             f"{ratio:.0f} times the in-sample {cv.in_sample_rms_px:.2f} px (which is after the "
             "solve's per-frame pose corrections; with the poses as reported the fit is "
-            f"{result.rms_reported_px:.2f} px): the arm's pose errors, not the corners, limit "
-            "this calibration; judge it by validation on fresh poses",)
+            f"{fit.residuals.rms_reported_poses_px:.2f} px): the arm's pose errors, not the "
+            "corners, limit this calibration; judge it by validation on fresh poses",)

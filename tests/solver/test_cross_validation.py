@@ -50,7 +50,7 @@ def test_one_step_folds_match_for_the_poses_as_reported(realistic):
     full = cross_validate(kept, exact, folds=5, method="re-solve")
     assert step.held_out_rms_px == pytest.approx(full.held_out_rms_px, rel=0.01)
     # the fit with the poses as reported is its own residual: held out is close to it
-    assert exact.rms_px < step.held_out_rms_px < 1.5 * exact.rms_px
+    assert exact.residuals.rms_px < step.held_out_rms_px < 1.5 * exact.residuals.rms_px
 
 
 def test_folds_are_seeded_and_too_few_frames_refused(realistic):

@@ -105,5 +105,5 @@ def test_calibration_solve_is_the_one_scipy_reaches(synthetic_scene, setup, monk
                  (ours.hand_eye.T_mount_board, ref.hand_eye.T_mount_board)):
         assert np.abs(a - b).max() < 1e-9
     assert ours.hand_eye.square_size == pytest.approx(ref.hand_eye.square_size, rel=1e-9)
-    assert [r.frame_id for r in ours.rejected_frames] == [r.frame_id for r in ref.rejected_frames]
-    assert ours.converged and ref.converged
+    assert [r.frame for r in ours.frames.rejected] == [r.frame for r in ref.frames.rejected]
+    assert ours.convergence.converged and ref.convergence.converged

@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 
 from armcal.core.transforms import rotation_angle_between
+from armcal.solver.analysis import PoseModelChoice
 from armcal.solver.model_choice import MARGIN, choose_pose_model
 from armcal.solver.problem import SolveOptions
 from armcal.solver.refine import solve
-from armcal.solver.robot_sigma import RobotSigma
 from armcal.solver.synthetic import SceneConfig, make_scene
 
 
@@ -35,12 +35,10 @@ def test_independent_pose_noise_keeps_the_corrections(seed):
     choice = choose_pose_model(problem, robust, folds=5, seed=0)
     assert choice.chosen == "pose corrections"
     assert choice.held_out_exact_px > choice.held_out_corrections_px
-    np.testing.assert_array_equal(choice.result.parameters, robust.parameters)
+    np.testing.assert_array_equal(choice.fit.parameters, robust.parameters)
     assert choice.problem is problem
-    assert choice.result.pose_model == {
-        "chosen": "pose corrections",
-        "held_out_corrections_px": round(choice.held_out_corrections_px, 4),
-        "held_out_reported_px": round(choice.held_out_exact_px, 4)}
+    assert choice.record == PoseModelChoice("pose corrections", choice.held_out_corrections_px,
+                                            choice.held_out_exact_px)
     assert "per-frame corrections" in choice.note
 
 
@@ -55,15 +53,15 @@ def test_corrections_that_only_absorb_noise_give_way_to_the_poses_as_reported(se
     choice = choose_pose_model(problem, robust, folds=5, seed=0)
     assert choice.chosen == "poses as reported"
     assert choice.held_out_exact_px < (1 - MARGIN) * choice.held_out_corrections_px
-    result = choice.result
+    result = choice.fit
     assert result.cost == "plain"
-    assert all(not np.any(d) for d in result.pose_corrections.values())
+    assert not np.any(result.corrections_theta)
     # the correction model's level of the arm is kept for the error bars' floor
-    assert result.arm_level == RobotSigma(robust.robot_sigma_translation_m,
-                                          robust.robot_sigma_rotation_rad)
-    assert result.pose_model["chosen"] == "poses as reported"
-    assert any("poses as reported predict frames left out better" in w for w in result.warnings)
-    assert choice.cross_validation.in_sample_rms_px == pytest.approx(result.rms_px)
+    assert result.arm_level == robust.robot_sigma
+    assert choice.record.chosen == "poses as reported"
+    assert any("poses as reported predict frames left out better" in w for w in choice.findings)
+    assert result.frames.rejected == robust.frames.rejected
+    assert choice.cross_validation.in_sample_rms_px == pytest.approx(result.residuals.rms_px)
     assert len(choice.problem.observations) == len(robust.used_frames)
     # on this arm the exact-pose model is the true one: it is at least as close to the truth
     assert _camera_error_mm(result, truth) <= _camera_error_mm(robust, truth) * 1.05

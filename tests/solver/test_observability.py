@@ -8,6 +8,7 @@ from scipy.spatial.transform import Rotation
 
 from armcal.core.errors import DegenerateDataError
 from armcal.core.transforms import invert_T, make_T
+from armcal.solver.analysis import analyse
 from armcal.solver.camera_model import project_board
 from armcal.solver.observability import check_problem, information_report
 from armcal.solver.problem import CalibrationProblem, Observation
@@ -80,7 +81,8 @@ def test_two_axes_are_enough(synthetic_scene):
     report = check_problem(problem)
     assert report.n_frames == 6 and report.axis_spread_deg > 45
     res = solve(problem)
-    assert res.converged and res.observability.weak_parameters == ()
+    assert res.convergence.converged
+    assert analyse(problem, res).observability.weak_parameters == ()
 
 
 def test_information_report_names_weak_and_missing_parameters():

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from armcal.core.transforms import T_from_params, invert_T, params_of, rotation_angle_between
+from armcal.solver.analysis import analyse
 from armcal.solver.camera_model import Intrinsics, project_board
 from armcal.solver.cramer_rao import cramer_rao_bound
 from armcal.solver.initial_guess import METHODS, initial_guess
@@ -36,11 +37,11 @@ def test_robust_solve_is_within_a_few_crb(solved_scene, setup, seed):
     problem, truth, res = solved_scene(seed, setup=setup, n_poses=20, nominal_factor=1.025)
     crb = cramer_rao_bound(problem, truth)
     e_t, e_r = _errors(res, truth)
-    assert res.converged
+    assert res.convergence.converged
     assert e_t < 4 * crb.camera.position_rms_mm
     assert e_r < 4 * crb.camera.rotation_rms_deg
     assert abs(res.hand_eye.square_size - truth.hand_eye.square_size) < 4 * crb.square_size_std_m
-    assert res.rejected_frames == () and res.rejected_points == ()
+    assert res.frames.rejected == () and res.frames.rejected_points == ()
     names = ("T_base_camera", "T_tcp_board") if setup == "eye-to-hand" else (
         "T_tcp_camera", "T_base_board")
     assert list(res.hand_eye.transforms) == list(names)
@@ -66,8 +67,8 @@ def test_wrong_nominal_square_is_solved_while_closed_form_is_biased(solved_scene
 def test_outlier_frames_are_rejected_and_named(solved_scene, setup):
     problem, truth, res = solved_scene(34, setup=setup, n_poses=25, n_outlier_frames=3,
                                        nominal_factor=1.025)
-    assert {r.frame_id for r in res.rejected_frames} == set(truth.outlier_frame_ids)
-    for r in res.rejected_frames:
+    assert {r.frame for r in res.frames.rejected} == set(truth.outlier_frame_ids)
+    for r in res.frames.rejected:
         assert "mm" in r.reason and "\n" not in r.reason
         # the reason quantifies the bad pose: the offset was 20 mm
         mm = float(r.reason.split("reported tool pose is ")[1].split(" mm")[0])
@@ -82,7 +83,7 @@ def test_outlier_frames_are_rejected_and_named(solved_scene, setup):
 def test_plain_least_squares_is_fooled_by_outliers(solved_scene):
     problem, truth, _ = solved_scene(34, n_poses=25, n_outlier_frames=3, nominal_factor=1.025)
     plain = solve(problem, SolveOptions(cost="plain"))
-    assert plain.rejected_frames == ()
+    assert plain.frames.rejected == ()
     assert _errors(plain, truth)[0] > 1.0
 
 
@@ -105,12 +106,12 @@ def _independent_trimmed_rms(problem, he, trim=0.2):
 def test_trimmed_cost_is_the_methods_cost_at_a_local_minimum(synthetic_scene):
     problem, truth = synthetic_scene(35, n_poses=15, nominal_factor=1.025, n_outlier_frames=1)
     res = solve(problem, SolveOptions(cost="trimmed"))
-    assert res.cost == "trimmed" and res.converged
+    assert res.cost == "trimmed" and res.convergence.converged
     value = _independent_trimmed_rms(problem, res.hand_eye)
-    assert res.final_cost == pytest.approx(value, rel=1e-9)
-    assert res.final_cost < res.initial_cost
+    assert res.convergence.final_cost == pytest.approx(value, rel=1e-9)
+    assert res.convergence.final_cost < res.convergence.initial_cost
     n_all = sum(o.corner_ids.size for o in problem.observations)
-    assert len(res.rejected_points) == n_all - round(0.8 * n_all)
+    assert len(res.frames.rejected_points) == n_all - round(0.8 * n_all)
     # local minimum: no single-parameter step of 1e-5 (m, rad, or 1e-5 relative size) lowers it
     base = value
     for which in ("T_mount_camera", "T_mount_board"):
@@ -149,7 +150,7 @@ def test_intrinsics_refinement_is_explicit(synthetic_scene):
     K, K_true = refined.hand_eye.intrinsics.K, truth.hand_eye.intrinsics.K
     assert abs(K[0, 0] - K_true[0, 0]) < 5 * sd[i_fx]
     assert abs(K[0, 2] - K_true[0, 2]) < 5 * sd[i_cx]
-    assert refined.rms_px < fixed.rms_px
+    assert refined.residuals.rms_px < fixed.residuals.rms_px
     assert _errors(refined, truth)[0] < _errors(fixed, truth)[0]
 
 
@@ -174,7 +175,7 @@ def test_same_input_gives_identical_result(synthetic_scene):
     assert np.array_equal(a.hand_eye.T_mount_board, b.hand_eye.T_mount_board)
     assert a.hand_eye.square_size == b.hand_eye.square_size
     assert np.array_equal(a.covariance, b.covariance)
-    assert a.rejected_frames == b.rejected_frames
+    assert a.frames.rejected == b.frames.rejected
 
 
 #: The synthetic scenes' true robot noise, taken as known (the CRB assumes known noise levels).
@@ -185,9 +186,10 @@ KNOWN_NOISE = SolveOptions(robot_sigma_translation_m=5e-5,
 
 def test_result_fields_and_jacobian_covariance_match_the_crb(solved_scene):
     problem, truth, res = solved_scene(39, options=KNOWN_NOISE, n_poses=20)
-    assert set(res.per_frame_rms_px) == set(res.used_frames) == set(problem.frame_ids)
-    assert all(v.shape == (6,) for v in res.pose_corrections.values())
-    assert res.robot_sigma_translation_m == KNOWN_NOISE.robot_sigma_translation_m
+    assert set(res.residuals.per_frame_rms_px) == set(res.used_frames) == set(problem.frame_ids)
+    assert res.corrections_theta.shape == (len(res.used_frames), 6)
+    assert all(c.translation_mm.shape == (3,) for c in res.pose_corrections().values())
+    assert res.robot_sigma.translation_m == KNOWN_NOISE.robot_sigma_translation_m
     assert not res.robot_sigma_estimated
     C = res.covariance[StateIndex.transforms_and_scale, StateIndex.transforms_and_scale]
     assert np.allclose(C, C.T) and np.all(np.linalg.eigvalsh(C) > 0)
@@ -196,9 +198,10 @@ def test_result_fields_and_jacobian_covariance_match_the_crb(solved_scene):
     # estimated corner sigma: the translation variances agree within 30 %
     sd_t = np.sqrt(np.diag(C)[StateIndex.camera_translation]) * 1e3
     assert np.allclose(sd_t, crb.camera.position_std_mm, rtol=0.3)
-    assert res.corner_sigma_px == pytest.approx(truth.config.corner_sigma_px, rel=0.15)
-    assert res.observability.condition_number > 1 and res.observability.weak_parameters == ()
-    assert res.options == KNOWN_NOISE and res.initial_method in METHODS
+    assert res.corner_sigma_weight_px == pytest.approx(truth.config.corner_sigma_px, rel=0.15)
+    assert analyse(problem, res).observability.condition_number > 1
+    assert analyse(problem, res).observability.weak_parameters == ()
+    assert res.options == KNOWN_NOISE and res.convergence.initial_method in METHODS
 
 
 @pytest.mark.parametrize("setup", SETUPS)
@@ -212,14 +215,14 @@ def test_the_arms_error_level_is_estimated_from_the_data(solved_scene, synthetic
     problem, truth, res = solved_scene(39, setup=setup, n_poses=20)
     assert res.robot_sigma_estimated
     assert res.robot_sigma_preset == RobotSigma(1e-3, np.radians(0.05))
-    assert 5e-5 / 2 < res.robot_sigma_translation_m < 5e-5 * 2
-    assert np.deg2rad(0.01) / 2 < res.robot_sigma_rotation_rad < np.deg2rad(0.01) * 2
+    assert 5e-5 / 2 < res.robot_sigma.translation_m < 5e-5 * 2
+    assert np.deg2rad(0.01) / 2 < res.robot_sigma.rotation_rad < np.deg2rad(0.01) * 2
     kin_problem, kin_truth = synthetic_scene(39, setup=setup, n_poses=20,
                                              kinematic_error_mm=1.5)
     kin = solve(kin_problem)
     per_axis = kin_truth.kinematic_rms_mm / np.sqrt(3) / 1000
-    assert 0.25 * per_axis < kin.robot_sigma_translation_m < 1.5 * per_axis
-    assert kin.robot_sigma_translation_m > 5 * 5e-5
+    assert 0.25 * per_axis < kin.robot_sigma.translation_m < 1.5 * per_axis
+    assert kin.robot_sigma.translation_m > 5 * 5e-5
 
 
 @pytest.mark.parametrize("setup", SETUPS)
@@ -246,8 +249,8 @@ def test_robot_sigma_can_be_estimated_from_the_data(synthetic_scene):
     problem, truth = synthetic_scene(71, n_poses=30, robot_sigma_translation_m=2e-4,
                                      robot_sigma_rotation_rad=float(np.deg2rad(0.03)))
     res = solve(problem, SolveOptions(estimate_robot_sigma=True))
-    assert res.robot_sigma_translation_m == pytest.approx(2e-4, rel=0.25)
-    assert res.robot_sigma_rotation_rad == pytest.approx(np.deg2rad(0.03), rel=0.35)
+    assert res.robot_sigma.translation_m == pytest.approx(2e-4, rel=0.25)
+    assert res.robot_sigma.rotation_rad == pytest.approx(np.deg2rad(0.03), rel=0.35)
     assert res.options.estimate_robot_sigma
 
 
@@ -325,12 +328,12 @@ def test_loose_stage_tolerance_reaches_the_converged_solution(synthetic_scene, m
     loose = solve(problem, options)
     monkeypatch.setattr(refine, "STAGE_TOL", refine.FINAL_TOL)
     tight = solve(problem, options)
-    assert refine.STAGE_TOL == refine.FINAL_TOL and loose.nfev < tight.nfev
-    assert [r.frame_id for r in loose.rejected_frames] == [r.frame_id for r in
-                                                            tight.rejected_frames]
-    assert loose.rejected_frames and loose.used_frames == tight.used_frames
+    assert refine.STAGE_TOL == refine.FINAL_TOL and loose.convergence.nfev < tight.convergence.nfev
+    assert [r.frame for r in loose.frames.rejected] == [r.frame for r in
+                                                            tight.frames.rejected]
+    assert loose.frames.rejected and loose.used_frames == tight.used_frames
     X_a, X_b = loose.hand_eye.T_mount_camera, tight.hand_eye.T_mount_camera
     assert np.abs(X_a[:3, 3] - X_b[:3, 3]).max() < 1e-9
     assert rotation_angle_between(X_a, X_b) < 1e-9
-    assert loose.robot_sigma_translation_m == pytest.approx(tight.robot_sigma_translation_m,
+    assert loose.robot_sigma.translation_m == pytest.approx(tight.robot_sigma.translation_m,
                                                             rel=1e-6)

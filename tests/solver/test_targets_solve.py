@@ -78,7 +78,7 @@ def test_a_single_tag_solves_from_many_diverse_views_with_wide_error_bars(setup)
     _, sd_checker = _camera_error(checker, he)
     assert sd > 1.2 * sd_checker, (sd, sd_checker)
     # the corner noise the solver weights by is the tag corners' own
-    assert res.corner_sigma_px == pytest.approx(SIGMA_PX, rel=0.3)
+    assert res.corner_sigma_weight_px == pytest.approx(SIGMA_PX, rel=0.3)
 
 
 def test_pnp_corner_noise_of_4_corner_frames_is_on_sigmas_scale():

@@ -9,6 +9,7 @@ from scipy.spatial.transform import Rotation
 from armcal.solver.cramer_rao import cramer_rao_bound
 from armcal.solver.problem import SolveOptions
 from armcal.solver.refine import solve
+from armcal.solver.robot_sigma import RobotSigma
 from armcal.solver.synthetic import SceneConfig, make_scene
 from armcal.solver.uncertainty import bootstrap, jacobian_uncertainty, monte_carlo_matrix_std
 
@@ -56,8 +57,8 @@ def test_labels_frames_and_shapes(solved_scene):
     for x in (u, j):
         assert "sampling error" in x.measures and "common-mode floor" in x.measures
         assert set(x.transforms) == {"T_base_camera", "T_tcp_board"}
-        assert x.transforms["T_base_camera"].frame == "base"
-        assert x.transforms["T_tcp_board"].frame == "tcp"
+        assert x.transforms["T_base_camera"].axes == "base frame"
+        assert x.transforms["T_tcp_board"].axes == "tcp frame"
         s = x.transforms["T_base_camera"]
         assert s.translation_std_mm.shape == (3,) and s.rotation_std_deg.shape == (3,)
         assert s.matrix_std.shape == (4, 4) and np.all(s.matrix_std[3] == 0)
@@ -133,7 +134,7 @@ def test_the_floors_angle_follows_its_position_part_over_the_work_areas_distance
     from armcal.solver import arm_floor
 
     _, _, res = solved_scene(62, n_poses=12)
-    arm = replace(res, robot_sigma_translation_m=2e-3, robot_sigma_rotation_rad=1e-5,
+    arm = replace(res, robot_sigma=RobotSigma(2e-3, 1e-5),
                   tcp_centre_m=np.array(centre))
     floor_t, floor_r = arm_floor.floor_of(arm)
     assert floor_t == pytest.approx(2e-3)

@@ -25,7 +25,7 @@ from .test_formats import NAMES, TCP_OFFSET, calibration
 
 
 def _roundtrip(cal: CalibrationFile) -> dict:
-    """The mapping of ``cal`` as the file says it (``from_result`` normalises the same way),
+    """The mapping of ``cal`` as the file says it (as ``armcal solve`` writes it),
     checked to be read back and written again unchanged."""
     cal = CalibrationFile.from_dict(cal.to_dict(), "x")
     data = yaml.safe_load(dump_yaml(cal.to_dict()))

@@ -70,14 +70,16 @@ def calibration(setup: Setup, names=NAMES, tcp_offset=None, warnings=()) -> Cali
             "intrinsics": intrinsics_to_dict(INTRINSICS)}
     cal = CalibrationFile.from_dict(data, "cal.yaml")
     offset = None if tcp_offset is None else TcpOffsetRecord(np.asarray(tcp_offset), "test")
-    from armcal.capture.store.calibration_records import ResidualsRecord, SolverRecord
+    from armcal.capture.store.calibration_file import SolverReport
+    from armcal.solver.fit import Convergence, Residuals
 
     # a solved file's residuals and solver (a minimal file's are NaN, which it does not write)
     return dataclasses.replace(cal, frame_names=names, tcp_offset=offset,
                                warnings=tuple(warnings),
-                               residuals=ResidualsRecord(0.05, 0.02, {"f0001": 0.05}),
-                               solver=SolverRecord(True, "ok", "robust", "TSAI", 2.0, 1.0, 9,
-                                                   None, None))
+                               residuals=Residuals(0.05, corner_sigma_px=0.02,
+                                                   per_frame_rms_px={"f0001": 0.05}),
+                               solver=SolverReport(Convergence(True, "ok", "robust", "TSAI",
+                                                               2.0, 1.0, 9)))
 
 
 CASES = {  # name -> (setup, link-to-optical, tcp offset)

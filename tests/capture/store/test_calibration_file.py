@@ -16,6 +16,7 @@ from armcal.capture.store.yaml_io import dump_yaml
 from armcal.capture.workflows.offline import SolveRequest, solve_session
 from armcal.core.errors import InputError
 from armcal.core.frames import Setup
+from armcal.core.schema import encode
 
 
 @pytest.fixture(scope="module")
@@ -29,12 +30,15 @@ def test_writer_then_reader_gives_the_same_record(solved, tmp_path):
     save_calibration(path, cal)
     back = load_calibration(path)
     assert back.path == path
-    # every section compares equal field by field (arrays by value)
+    # the same file, section by section
     assert dump_yaml(back.to_dict()) == dump_yaml(cal.to_dict())
     assert back.hand_eye.setup is Setup.EYE_TO_HAND
-    np.testing.assert_array_equal(back.hand_eye.T_mount_camera, cal.hand_eye.T_mount_camera)
-    assert back.frames == cal.frames and back.solver == cal.solver
-    assert back.residuals == cal.residuals and back.cross_validation == cal.cross_validation
+    # the record holds the solver's numbers; the file the matrix to 12 decimals
+    np.testing.assert_allclose(back.hand_eye.T_mount_camera, cal.hand_eye.T_mount_camera,
+                               rtol=0, atol=5e-13)
+    assert back.frames == cal.frames
+    for section in ("solver", "residuals", "cross_validation", "robot_error"):
+        assert encode(getattr(back, section)) == encode(getattr(cal, section)), section
     assert back.uncertainty.method == "bootstrap" and back.uncertainty_jacobian is not None
 
 
@@ -45,12 +49,12 @@ def test_reader_then_writer_gives_the_same_mapping(solved):
 
 
 def test_the_file_holds_the_solvers_numbers(solved):
-    cal, result = solved.calibration, solved.result
+    cal, result = solved.calibration, solved.fit
     np.testing.assert_allclose(cal.hand_eye.T_mount_camera, result.hand_eye.T_mount_camera,
                                atol=1e-12)
     assert cal.hand_eye.square_size == pytest.approx(result.hand_eye.square_size, abs=1e-9)
     assert cal.frames.used == result.used_frames
-    assert cal.residuals.rms_px == pytest.approx(result.rms_px, abs=1e-5)
+    assert cal.residuals == result.residuals
 
 
 def _mapping(solved):

@@ -1,12 +1,14 @@
-"""Turning a finished fit into a :class:`~armcal.solver.result.CalibrationResult`: parameters,
+"""Turning a finished least-squares run into a :class:`~armcal.solver.fit.Fit`: parameters,
 residuals (in sample, and with the poses as reported), the Jacobian covariance (scaled by the
-a-posteriori variance factor), observability at the solution."""
+a-posteriori variance factor) and information matrix, and the state a re-solve starts from."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from armcal.core.errors import DegenerateDataError
+from armcal.solver.fit import Convergence, FrameUse, Residuals
+from armcal.solver.fit import Fit as SolverFit
 from armcal.solver.handeye import HandEye
 from armcal.solver.lsq import free_indices
 from armcal.solver.observability import information_report
@@ -18,7 +20,6 @@ from armcal.solver.residuals import (
     make_layout,
     transforms_of,
 )
-from armcal.solver.result import CalibrationResult
 
 
 def _reported_pose_rms(problem, frames, theta, L) -> float:
@@ -30,9 +31,10 @@ def _reported_pose_rms(problem, frames, theta, L) -> float:
     return float(np.sqrt(np.mean(np.sum(r ** 2, axis=1))))
 
 
-def build_result(problem, opt, guess, L, f, rows, run, base_report) -> CalibrationResult:
-    """The result of fit ``f`` on layout ``L`` (``rows``: the trimmed cost's kept corner rows;
-    ``run``: the solve's frames, masks, rejections, sigmas and priors)."""
+def build_fit(problem, opt, guess, L, f, rows, run) -> SolverFit:
+    """The solution of run ``f`` on layout ``L`` (``rows``: the trimmed cost's kept corner
+    rows; ``run``: the solve's frames, masks, rejections, sigmas and priors). Raises
+    DegenerateDataError when the information matrix is numerically singular."""
     r = evaluate(L, f.theta)
     P, ix = L.n_points, L.index
     _, rms_px, _ = frame_stats(L, r)
@@ -58,9 +60,10 @@ def build_result(problem, opt, guess, L, f, rows, run, base_report) -> Calibrati
     corner_post = float(np.sqrt(np.sum(rc**2) / max(rc.size - gidx.size, 1)) * run.sigma_px)
     J = f.jacobian
     info = J.T @ J
-    report, cov, note = base_report, None, ""
+    cov, note = None, ""
+    free_names = tuple(names[i] for i in gidx)
     try:
-        report = information_report(info, [names[i] for i in gidx], base_report)
+        information_report(info, free_names)  # refuses a singular one, naming its null space
         wr = np.concatenate([f.weights[:rc.size] * rc**2, r[2 * P:] ** 2])
         var_factor = float(np.sum(wr) / max(dof, 1))
         C = np.zeros((len(names), len(names)))
@@ -82,26 +85,30 @@ def build_result(problem, opt, guess, L, f, rows, run, base_report) -> Calibrati
     n_total = int(sum(problem.observations[i].corner_ids.size for i in frames))
     n_used = int(rows.size // 2) if rows is not None else int(P)
     sigma = run.robot_sigma
-    return CalibrationResult(
-        hand_eye=HandEye(problem.setup, X, Y, s, intr), converged=f.converged,
-        message=f.message, cost=opt.cost, initial_cost=f.initial_cost,
-        final_cost=f.final_cost, iterations=run.iters, nfev=run.nfev,
-        square_size_fixed=opt.fix_square_size, intrinsics_refined=L.refine_intrinsics,
+    residuals = Residuals(
         rms_px=float(np.sqrt(np.mean(np.sum(rc.reshape(-1, 2) ** 2, axis=1))) * run.sigma_px),
+        n_corners_used=n_used, n_corners_total=n_total,
+        rms_reported_poses_px=_reported_pose_rms(problem, frames, f.theta, L),
+        corner_sigma_px=corner_post,
         per_frame_rms_px={fid: float(v) for fid, v in zip(fids, rms_px, strict=True)},
-        used_frames=fids, rejected_frames=tuple(run.rej_frames),
-        rejected_points=tuple(run.rej_points),
-        pose_corrections={fid: delta[k] for k, fid in enumerate(fids)},
-        corner_sigma_px=float(run.sigma_px), corner_sigma_posterior_px=corner_post,
-        robot_sigma_translation_m=sigma.translation_m if L.corrections else None,
-        robot_sigma_rotation_rad=sigma.rotation_rad if L.corrections else None,
+        poses_corrected=bool(L.corrections))
+    convergence = Convergence(bool(f.converged), f.message, opt.cost, guess.method,
+                              float(f.initial_cost), float(f.final_cost), int(run.iters),
+                              int(run.nfev))
+    return SolverFit(
+        hand_eye=HandEye(problem.setup, X, Y, s, intr), convergence=convergence,
+        residuals=residuals,
+        frames=FrameUse(fids, tuple(run.rej_frames), (), tuple(run.rej_points)),
         parameters=params, parameter_names=names, covariance=cov, covariance_note=note,
-        observability=report, initial_method=guess.method, options=opt,
-        frame_indices=tuple(frames), point_masks=tuple(masks[i].copy() for i in frames),
-        corrections_theta=np.asarray(delta), robot_sigma_preset=opt.robot_sigma if L.corrections
-        else None, robot_sigma_estimated=bool(opt.estimate_robot_sigma and L.corrections),
-        rms_reported_px=_reported_pose_rms(problem, frames, f.theta, L),
-        n_corners_used=n_used, n_corners_total=n_total, priors=run.priors,
+        options=opt, frame_indices=tuple(frames),
+        point_masks=tuple(masks[i].copy() for i in frames),
+        corrections_theta=np.asarray(delta), corner_sigma_weight_px=float(run.sigma_px),
+        square_size_fixed=opt.fix_square_size, intrinsics_refined=L.refine_intrinsics,
+        robot_sigma=sigma if L.corrections else None,
+        robot_sigma_preset=opt.robot_sigma if L.corrections else None,
+        robot_sigma_estimated=bool(opt.estimate_robot_sigma and L.corrections),
+        robot_sigma_limited=bool(run.sigma_limited), priors=run.priors,
         intrinsics_given=problem.intrinsics,
         tcp_centre_m=np.mean([problem.observations[i].T_base_tcp[:3, 3] for i in frames],
-                             axis=0))
+                             axis=0),
+        information=info, free_names=free_names, initial_guess=guess)

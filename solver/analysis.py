@@ -1,0 +1,176 @@
+"""What a fit means: the diagnostics of a :class:`~armcal.solver.fit.Fit`, computed apart from
+the fit (as ROS-Industrial's industrial_calibration keeps ``analysis/`` apart from
+``optimizations/``).
+
+``analyse(problem, fit, ...) -> Analysis``: what the data determine (observability at the
+solution), the findings a user must read, how far the answer moved from the closed-form start,
+the arm's error level and floor, what the frames made of the square size's prior (and, for a
+file, how given intrinsics moved). The pose-model choice and cross-validation
+(:mod:`armcal.solver.model_choice`, :mod:`armcal.solver.cross_validation`) are computed by their
+own modules and carried here.
+
+Every part the calibration file shows is a section of it (:mod:`armcal.core.schema`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+
+from armcal.core.schema import stored
+from armcal.core.transforms import rotation_angle_between
+from armcal.solver.arm_floor import floor_of
+from armcal.solver.camera_model import Intrinsics
+from armcal.solver.cross_validation import CrossValidation
+from armcal.solver.findings import findings
+from armcal.solver.fit import Fit
+from armcal.solver.observability import ObservabilityReport, check_problem, information_report
+from armcal.solver.problem import CalibrationProblem
+
+
+@dataclass(frozen=True)
+class StartShift:
+    """How far the camera moved from the closed-form start (mm, deg)."""
+
+    moved_from_closed_form_start_mm: float = stored(decimals=4)
+    moved_from_closed_form_start_deg: float = stored(decimals=5)
+
+
+@dataclass(frozen=True)
+class RobotErrorLevel:
+    """The arm's pose error as the solve modelled it, per axis, one sigma (the file's
+    ``robot_error``): the arm preset, whether the level was estimated from the frames, the
+    level used, the common-mode floor added to the error bars, the largest per-frame
+    correction. The preset's own level is ``solver.options.robot_sigma_*``."""
+
+    model: str = stored()
+    estimated_from_frames: bool = stored()
+    translation_mm: float = stored(decimals=6)
+    rotation_deg: float = stored(decimals=6)
+    floor_translation_mm: float = stored(decimals=6)
+    floor_rotation_deg: float = stored(decimals=6)
+    max_correction_mm: float = stored(decimals=4)
+    max_correction_deg: float = stored(decimals=5)
+    file_derived: ClassVar[tuple[str, ...]] = ("meaning",)
+
+    @property
+    def meaning(self) -> str:
+        return ("per-axis standard deviation of a reported tool pose; the floor (its part beyond "
+                "the arm's repeatability, shared by nearby poses) is added to the error bars")
+
+
+@dataclass(frozen=True)
+class SquarePrior:
+    """The square size's prior and what the frames made of it (mm; tolerance relative)."""
+
+    nominal_mm: float = stored(decimals=6)
+    tolerance: float | None = stored(decimals=6)
+    solved_mm: float = stored(decimals=6)
+    file_derived: ClassVar[tuple[str, ...]] = ("solved_minus_nominal_percent",)
+
+    @property
+    def solved_minus_nominal_percent(self) -> float:
+        return round((self.solved_mm / self.nominal_mm - 1) * 100, 4)
+
+
+@dataclass(frozen=True)
+class IntrinsicsChange:
+    """How the solve moved given intrinsics: fx, fy relative (%), cx, cy in px."""
+
+    fx_percent: float = stored(decimals=4)
+    fy_percent: float = stored(decimals=4)
+    cx_px: float = stored(decimals=3)
+    cy_px: float = stored(decimals=3)
+
+
+@dataclass(frozen=True)
+class PoseModelChoice:
+    """Which robot pose model cross-validation chose, and both models' held-out RMS (px)."""
+
+    chosen: str = stored()
+    held_out_corrections_px: float = stored(decimals=4)
+    held_out_reported_px: float | None = stored(decimals=4)
+
+
+@dataclass(frozen=True)
+class Analysis:
+    """The diagnostics of one fit.
+
+    Attributes:
+        observability: condition and weakly determined parameters at the solution.
+        findings: what a user must read, one line each (docs/method.md, "Findings").
+        start_shift: how far the camera moved from the closed-form start.
+        robot_error: the arm's level and floor (None when the poses were taken as exact and
+            no level was estimated).
+        square_size_prior: the square's prior and solution (None when it was fixed).
+        pose_model: the pose-model choice, when one was made.
+        cross_validation: held-out error, when computed.
+    """
+
+    observability: ObservabilityReport | None
+    findings: tuple[str, ...] = ()
+    start_shift: StartShift | None = None
+    robot_error: RobotErrorLevel | None = None
+    square_size_prior: SquarePrior | None = None
+    pose_model: PoseModelChoice | None = None
+    cross_validation: CrossValidation | None = None
+
+
+def analyse(problem: CalibrationProblem, fit: Fit, *, pose_model: PoseModelChoice | None = None,
+            cross_validation: CrossValidation | None = None,
+            extra_findings: tuple[str, ...] = ()) -> Analysis:
+    """The diagnostics of ``fit`` (a solution of ``problem``); ``pose_model``,
+    ``cross_validation`` and ``extra_findings`` come from the steps that computed them."""
+    return Analysis(observability_of(problem, fit), findings(fit) + tuple(extra_findings),
+                    start_shift_of(fit), robot_error_of(fit), square_prior_of(fit), pose_model,
+                    cross_validation)
+
+
+def observability_of(problem: CalibrationProblem, fit: Fit) -> ObservabilityReport:
+    """The pre-solve checks on the fit's frames, with condition number and weakly determined
+    parameters from the fit's information matrix."""
+    base = check_problem(problem, frames=list(fit.frame_indices))
+    if fit.information is None:
+        return base
+    return information_report(fit.information, fit.free_names, base)
+
+
+def start_shift_of(fit: Fit) -> StartShift | None:
+    guess = fit.initial_guess
+    if guess is None:
+        return None
+    X, X0 = fit.hand_eye.T_mount_camera, guess.T_mount_camera
+    return StartShift(float(np.linalg.norm(X[:3, 3] - X0[:3, 3]) * 1e3),
+                      float(np.degrees(rotation_angle_between(X, X0))))
+
+
+def robot_error_of(fit: Fit) -> RobotErrorLevel | None:
+    """The arm's level (estimated or preset), its floor and the largest correction."""
+    level = fit.robot_sigma
+    if level is None:
+        return None
+    floor = floor_of(fit) or (0.0, 0.0)
+    d = np.asarray(fit.corrections_theta, float).reshape(-1, 6)
+    return RobotErrorLevel(
+        fit.options.robot_model, bool(fit.robot_sigma_estimated), level.translation_m * 1e3,
+        float(np.degrees(level.rotation_rad)), floor[0] * 1e3, float(np.degrees(floor[1])),
+        float(np.linalg.norm(d[:, :3], axis=1).max() * 1e3) if d.size else 0.0,
+        float(np.degrees(np.linalg.norm(d[:, 3:], axis=1).max())) if d.size else 0.0)
+
+
+def square_prior_of(fit: Fit) -> SquarePrior | None:
+    priors = fit.priors
+    if priors is None:
+        return None
+    tol = None if priors.square_size_sigma_m is None else \
+        priors.square_size_sigma_m / priors.square_size_m
+    return SquarePrior(priors.square_size_m * 1e3, tol, fit.hand_eye.square_size * 1e3)
+
+
+def intrinsics_change(given: Intrinsics, used: Intrinsics) -> IntrinsicsChange:
+    """How ``used`` differs from ``given``."""
+    Kg, Ku = given.K, used.K
+    return IntrinsicsChange((Ku[0, 0] / Kg[0, 0] - 1) * 100, (Ku[1, 1] / Kg[1, 1] - 1) * 100,
+                            float(Ku[0, 2] - Kg[0, 2]), float(Ku[1, 2] - Kg[1, 2]))
