@@ -11,7 +11,11 @@ own layer and of the layers below it, never above:
 - hardware libraries (ur_rtde's modules, ``cv2.VideoCapture``) are used only inside
   ``armcal.drivers.ur`` and ``armcal.drivers.v4l2``;
 - concrete drivers (the UR and V4L2 adapters, the simulated cell's factory) are chosen only by
-  the CLI's composition root, ``armcal.capture.cli.devices``.
+  the CLI's composition root, ``armcal.capture.cli.devices``;
+- ``armcal.capture.cli`` imports nothing of ``armcal.capture.store``: a command parses, calls a
+  workflow, prints (the modules in ``CLI_STORE_ALLOWED`` are the ones not there yet);
+- ``armcal.capture.report`` only renders: of the workflows it imports only the data they gather
+  for it (``armcal.capture.workflows.report_data``).
 """
 
 from __future__ import annotations
@@ -31,6 +35,11 @@ HARDWARE_HOMES = ("armcal.drivers.ur", "armcal.drivers.v4l2")
 CONCRETE_DRIVERS = ("armcal.drivers.ur.arm", "armcal.drivers.v4l2.camera",
                     "armcal.drivers.sim.cell")
 COMPOSITION_ROOT = "armcal.capture.cli.devices"
+#: CLI modules that still import the store (each to lose its entry when it no longer does).
+CLI_STORE_ALLOWED = ("armcal.capture.cli.solve", "armcal.capture.cli.summary",
+                     "armcal.capture.cli.devices")
+#: What the report may import of the workflows: the data gathered for it.
+REPORT_WORKFLOWS = ("armcal.capture.workflows.report_data",)
 
 
 def _module_name(path: Path) -> str:
@@ -158,6 +167,38 @@ def test_only_the_composition_root_picks_concrete_drivers():
         concrete = {d for d in GRAPH[module] if d in CONCRETE_DRIVERS}
         assert not concrete, (f"{module} imports concrete drivers {sorted(concrete)}; only "
                               f"{COMPOSITION_ROOT} chooses drivers")
+
+
+def _imports_under(module: str, prefix: str) -> list[str]:
+    return sorted(d for d in GRAPH[module] if d == prefix or d.startswith(prefix + "."))
+
+
+def test_the_cli_imports_nothing_of_the_store():
+    """Commands parse, call a workflow and print; what they need of the store (a config, a
+    calibration file) a workflow gives them."""
+    bad = [f"{module} -> {d}" for module in MODULES
+           if module.startswith("armcal.capture.cli") and module not in CLI_STORE_ALLOWED
+           for d in _imports_under(module, "armcal.capture.store")]
+    assert not bad, "the CLI imports the store (give a workflow the function):\n" + "\n".join(bad)
+
+
+def test_the_cli_allow_list_names_modules():
+    assert set(CLI_STORE_ALLOWED) <= set(MODULES), set(CLI_STORE_ALLOWED) - set(MODULES)
+
+
+def test_the_report_only_renders():
+    """The report draws what a workflow gathered: it loads, detects and validates nothing."""
+    bad = [f"{module} -> {d}" for module in MODULES if module.startswith("armcal.capture.report")
+           for d in _imports_under(module, "armcal.capture.workflows")
+           if d not in REPORT_WORKFLOWS]
+    assert not bad, "the report imports workflows:\n" + "\n".join(bad)
+
+
+def test_the_prefix_rules_see_imports():
+    """Guard: the store's own imports are seen under its prefix (and only there)."""
+    assert "armcal.capture.store.records" in _imports_under("armcal.capture.store.session",
+                                                            "armcal.capture.store")
+    assert not _imports_under("armcal.capture.store.session", "armcal.capture.cli")
 
 
 def test_the_check_sees_imports():

@@ -28,9 +28,9 @@ COMMANDS = (
 
 def version_text() -> str:
     """``armcal X.Y.Z`` (the installed distribution's version)."""
-    from armcal.capture.store.session import software_versions
+    from armcal.capture.workflows.about import armcal_version
 
-    return f"armcal {software_versions()['armcal']}"
+    return f"armcal {armcal_version()}"
 
 
 def _print_version(value: bool) -> None:

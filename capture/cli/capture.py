@@ -24,11 +24,11 @@ def capture_cmd(
     """Guided capture on a cell: plan, confirm, move, grab, store; then solve."""
     from armcal.capture.cli.devices import open_arm, open_camera
     from armcal.capture.cli.plans import make_confirm_plan, terminal_enter
-    from armcal.capture.store.cell_config import load_cell_config
     from armcal.capture.workflows.capture import run_capture
+    from armcal.capture.workflows.config import load_cell
     from armcal.capture.workflows.settings import guided_settings
 
-    cfg = load_cell_config(config)
+    cfg = load_cell(config)
     ui = TerminalUI()
     confirm = make_confirm_plan(cfg.robot.limits, guided_settings(cfg).capture, yes)
     try:
@@ -40,17 +40,11 @@ def capture_cmd(
         f"{len(run.outcome.skipped)} poses skipped. {run.outcome.stop_message}")
     if solve:
         from armcal.capture.cli.summary import print_summary
-        from armcal.capture.store.calibration_file import save_calibration
-        from armcal.capture.store.calibration_frames import FrameNames
-        from armcal.capture.store.session import load_session
-        from armcal.capture.workflows.offline import solve_session
+        from armcal.capture.workflows.calibrate import solve_and_save
 
-        outcome = solve_session(out, ui=ui)
-        calibration = outcome.calibration.with_session_facts(
-            load_session(out), cfg.frame_names.frame_names(FrameNames()))
-        save_calibration(Path(out) / "calibration.yaml", calibration)
-        print_summary(calibration)
-        say(f"wrote {Path(out) / 'calibration.yaml'}")
+        saved = solve_and_save(out, cfg, ui=ui)
+        print_summary(saved.calibration)
+        say(f"wrote {saved.path}")
 
 
 @handle_errors
@@ -64,14 +58,14 @@ def plan_cmd(
 ) -> None:
     """Print (and save) a plan. A dry run: nothing connects and nothing moves."""
     from armcal.capture.cli.plans import plan_table
-    from armcal.capture.store.cell_config import load_cell_config
-    from armcal.capture.store.yaml_io import save_yaml
     from armcal.capture.workflows.capture import dry_run_plan
+    from armcal.capture.workflows.config import load_cell
+    from armcal.capture.workflows.plan_file import save_plan_file
 
-    cfg = load_cell_config(config)
+    cfg = load_cell(config)
     plan, title = dry_run_plan(cfg, calibration, n_poses)
     console.print(plan_table(plan, f"{title}: {len(plan.poses)} poses"))
     if out is not None:
-        save_yaml(out, plan.to_dict())
+        save_plan_file(out, plan)
         say(f"wrote {out}")
     say("dry run: nothing moved")

@@ -32,10 +32,10 @@ def check_cmd(
 ) -> None:
     """Connect to the cell's arm and camera and say whether it is ready for capture."""
     from armcal.capture.cli.devices import open_arm, open_camera
-    from armcal.capture.store.cell_config import builtin_config_path, load_cell_config
     from armcal.capture.workflows.check import check_cell
+    from armcal.capture.workflows.config import load_cell
 
-    cfg = load_cell_config(config if config is not None else builtin_config_path())
+    cfg = load_cell(config)
     arm = open_arm(cfg)  # constructing validates the driver settings; nothing is opened yet
     camera = open_camera(cfg)
     reasons = check_cell(cfg, arm, camera, TerminalUI(), timeout)

@@ -1,13 +1,13 @@
 """``armcal demo``: the whole guided session on the built-in simulated cell, no prompts.
 
 Explore, plan, capture adaptively, solve (bootstrap error bars, cross-validation), capture fresh
-held-out poses and validate on them, then print the result beside the simulated truth.
+held-out poses and validate on them, then print the result beside the simulated truth
+(:func:`armcal.capture.workflows.demo.run_demo`; this module prints its events).
 """
 
 from __future__ import annotations
 
 import datetime as dt
-import time
 from pathlib import Path
 
 import typer
@@ -23,58 +23,60 @@ def demo_cmd(
     n_bootstrap: int = typer.Option(100, "--bootstrap", min=0, help="Bootstrap resamples."),
 ) -> None:
     """A complete calibration on the built-in simulated cell, checked against its truth."""
-    import numpy as np
-
     from armcal.capture.cli.devices import open_arm, open_camera, sim_truth
     from armcal.capture.cli.plans import make_confirm_plan
-    from armcal.capture.cli.summary import print_summary
-    from armcal.capture.cli.validate import print_report
-    from armcal.capture.guided.session import load_plan
-    from armcal.capture.store.calibration_file import save_calibration
-    from armcal.capture.store.calibration_frames import FrameNames
-    from armcal.capture.store.cell_config import builtin_config_path, load_cell_config
-    from armcal.capture.store.session import load_session
-    from armcal.capture.workflows.capture import capture_validation_poses, run_capture
-    from armcal.capture.workflows.demo import compare_with_truth
-    from armcal.capture.workflows.offline import SolveRequest, solve_session
+    from armcal.capture.workflows.config import load_cell
+    from armcal.capture.workflows.demo import run_demo
     from armcal.capture.workflows.settings import guided_settings
-    from armcal.capture.workflows.validate import thresholds_from, validate_session
 
-    t0 = time.monotonic()
-    cfg = load_cell_config(builtin_config_path())
+    cfg = load_cell()
     out = out or Path(f"armcal-demo-{dt.datetime.now():%Y%m%d-%H%M%S}")
     ui = TerminalUI()
     confirm = make_confirm_plan(cfg.robot.limits, guided_settings(cfg).capture, True)
-    console.rule("guided capture on the simulated cell")
+    events = run_demo(cfg, out, arm=open_arm(cfg), camera=open_camera(cfg),
+                      truth=sim_truth(cfg).hand_eye, confirm_plan=confirm, ui=ui,
+                      n_bootstrap=n_bootstrap)
     try:
-        run = run_capture(cfg, out / "session", arm=open_arm(cfg), camera=open_camera(cfg),
-                          ui=ui, confirm_plan=confirm)
+        for event in events:
+            ui.close()  # a capture's progress line ends with the step that drew it
+            _show(event)
     finally:
         ui.close()
-    saved = load_plan(out / "session")
-    say(f"capture {run.outcome.ended}: {len(run.writer.frames)} frames stored of "
-        f"{len(saved[0].poses) if saved else 0} planned poses, {len(run.outcome.skipped)} "
-        f"skipped. {run.outcome.stop_message}")
-    t_capture = time.monotonic() - t0
-    console.rule("solve")
-    solved = solve_session(out / "session", SolveRequest(n_bootstrap=n_bootstrap, folds=5), ui)
-    calibration = out / "session" / "calibration.yaml"
-    solved_file = solved.calibration.with_session_facts(
-        load_session(out / "session"), cfg.frame_names.frame_names(FrameNames()))
-    save_calibration(calibration, solved_file)
-    print_summary(solved_file)
-    t_solve = time.monotonic() - t0 - t_capture
-    console.rule("validation on fresh poses")
-    try:
-        capture_validation_poses(cfg, calibration, out / "validation", 6, arm=open_arm(cfg),
-                                 camera=open_camera(cfg), ui=ui, confirm_plan=confirm)
-    finally:
-        ui.close()
-    outcome = validate_session(calibration, out / "validation", thresholds_from(cfg.validation),
-                               ui)
-    print_report(outcome.report, f"calibration on {len(outcome.report.frames)} fresh poses")
-    console.rule("against the simulated truth")
-    truth = compare_with_truth(solved.calibration.hand_eye, sim_truth(cfg).hand_eye)
+
+
+def _show(event) -> None:
+    """One event of the demo on the terminal."""
+    from armcal.capture.cli.summary import print_summary
+    from armcal.capture.cli.validate import print_report
+    from armcal.capture.workflows.demo import (
+        DemoCaptured,
+        DemoCompared,
+        DemoSolved,
+        DemoStage,
+        DemoValidated,
+    )
+
+    if isinstance(event, DemoStage):
+        console.rule(event.title)
+    elif isinstance(event, DemoCaptured) and event.run is not None:
+        run = event.run
+        say(f"capture {run.outcome.ended}: {len(run.writer.frames)} frames stored of "
+            f"{event.n_planned} planned poses, {len(run.outcome.skipped)} skipped. "
+            f"{run.outcome.stop_message}")
+    elif isinstance(event, DemoSolved):
+        print_summary(event.saved.calibration)
+    elif isinstance(event, DemoValidated):
+        report = event.outcome.report
+        print_report(report, f"calibration on {len(report.frames)} fresh poses")
+    elif isinstance(event, DemoCompared):
+        _show_comparison(event)
+
+
+def _show_comparison(event) -> None:
+    """The errors against the truth as a table, then the one-line verdict with the times."""
+    import numpy as np
+
+    truth = event.truth
     table = Table("quantity", "error vs truth")
     for name, (position_mm, rotation_deg) in truth.transforms.items():
         table.add_row(f"{name} position", f"{position_mm:.3f} mm")
@@ -83,16 +85,17 @@ def demo_cmd(
     table.add_row("square size", f"{solved_mm:.4f} mm solved vs {true_mm:.4f} mm true "
                   f"({(solved_mm - true_mm) / true_mm * 100:+.3f} %)")
     console.print(table)
-    camera = cfg.setup.camera_transform
+    camera = event.camera_transform
     position_mm, rotation_deg = truth.transforms[camera]
-    unc = solved.calibration.uncertainty
+    solved = event.saved.solved.calibration
+    unc = solved.uncertainty
     sigma = "" if unc is None else (
         f" (1-sigma {np.linalg.norm(unc.transforms[camera].translation_std_mm):.3f} mm and "
         f"{np.linalg.norm(unc.transforms[camera].rotation_std_deg):.4f} deg: the error is "
         f"{position_mm / np.linalg.norm(unc.transforms[camera].translation_std_mm):.2f} and "
         f"{rotation_deg / np.linalg.norm(unc.transforms[camera].rotation_std_deg):.2f} of them)")
     say(f"camera position error {position_mm:.3f} mm, rotation error {rotation_deg:.4f} deg"
-        f"{sigma}; frames used {len(solved.calibration.frames.used)} of "
-        f"{len(run.writer.frames)} captured; wall time {time.monotonic() - t0:.1f} s (capture "
-        f"{t_capture:.1f} s, solve {t_solve:.1f} s)")
-    say(f"sessions and calibration in {out}")
+        f"{sigma}; frames used {len(solved.frames.used)} of {event.n_captured} captured; wall "
+        f"time {event.wall_s:.1f} s (capture {event.capture_s:.1f} s, solve "
+        f"{event.solve_s:.1f} s)")
+    say(f"sessions and calibration in {event.out}")

@@ -1,6 +1,6 @@
 """``armcal export``: a calibration in the format an integrator pastes (ROS 1/2, launch, URDF,
-easy_handeye, easy_handeye2, MoveIt YAML, UR poses), on stdout or into a file; and the frame
-name options that ``armcal solve`` shares."""
+easy_handeye, easy_handeye2, MoveIt YAML, UR poses), on stdout or into a file. The frame-name
+options are :mod:`armcal.capture.cli.options`' (``armcal solve`` has the same)."""
 
 from __future__ import annotations
 
@@ -9,45 +9,25 @@ from pathlib import Path
 
 import typer
 
+from armcal.capture.cli.options import (
+    BASE_FRAME,
+    BOARD_FRAME,
+    CAMERA_FRAME,
+    CAMERA_LINK_FRAME,
+    FLANGE_FRAME,
+    FRAMES_CONFIG,
+    LINK_TO_OPTICAL,
+    TCP_FRAME,
+)
 from armcal.capture.cli.terminal import handle_errors, say, warn
-
-BASE_FRAME = typer.Option(None, "--base-frame", help="Robot base frame id (default 'base', "
-                          "the controller's base; ur_robot_driver's 'base').")
-FLANGE_FRAME = typer.Option(None, "--flange-frame", help="Tool flange frame id (default "
-                            "'tool0').")
-TCP_FRAME = typer.Option(None, "--tcp-frame", help="TCP frame id, the pose the controller "
-                         "reports (default 'tool0_controller').")
-CAMERA_LINK_FRAME = typer.Option(None, "--camera-link-frame", help="Camera link frame id "
-                                 "(default 'camera_link').")
-CAMERA_FRAME = typer.Option(None, "--camera-frame", help="Camera optical frame id, the frame "
-                            "armcal solves for (default 'camera_optical_frame').")
-BOARD_FRAME = typer.Option(None, "--board-frame", help="Board frame id (default "
-                           "'calibration_board').")
-LINK_TO_OPTICAL = typer.Option(
-    None, "--link-to-optical", help="The camera driver's link-to-optical transform: 'rep103' "
-    "(ROS optical frame, REP 103), 'none', or 'x y z roll pitch yaw' (m, rad), e.g. from "
-    "tf2_echo camera_link camera_color_optical_frame. Given: the link frame is published.")
-FRAMES_CONFIG = typer.Option(None, "--config", help="Cell config whose frame_names apply.")
 
 
 def frame_names_from(start, config: Path | None, **options):
-    """``start`` (FrameNames) with the cell config's ``frame_names`` and then the options'
-    (``link_to_optical`` as text, the others frame ids; None keeps the one before)."""
-    from armcal.capture.store.calibration_frames import parse_link_to_optical
+    """:func:`armcal.capture.workflows.frame_names.frame_names_from`, imported when called (kept
+    here for ``armcal.capture.cli.solve``, which imports it from this module)."""
+    from armcal.capture.workflows.frame_names import frame_names_from as resolve
 
-    names = start
-    if config is not None:
-        from armcal.capture.store.cell_config import load_cell_config
-
-        names = load_cell_config(config).frame_names.frame_names(names)
-    link = options.pop("link_to_optical", None)
-    names = names.with_(**options)
-    if link is not None:
-        from dataclasses import replace
-
-        # 'none' drops the file's (or the config's) convention
-        names = replace(names, link_to_optical=parse_link_to_optical(link, "--link-to-optical"))
-    return names
+    return resolve(start, config, **options)
 
 
 @handle_errors
@@ -71,17 +51,13 @@ def export_cmd(
 ) -> None:
     """Write a calibration for ROS 1/2, URDF, easy_handeye(2), MoveIt or the UR controller."""
     from armcal.capture.export import ExportInput, export
-    from armcal.capture.store.atomic import write_text_atomic
-    from armcal.capture.store.calibration_file import load_calibration
-    from armcal.capture.store.calibration_frames import parse_tcp_offset
+    from armcal.capture.workflows.exporting import export_source, write_export
 
-    cal = load_calibration(calibration)
-    names = frame_names_from(cal.frame_names, config, base=base_frame, flange=flange_frame,
-                             tcp=tcp_frame, camera_link=camera_link_frame,
-                             camera_optical=camera_frame, board=board_frame,
-                             link_to_optical=link_to_optical)
-    data = ExportInput.of(cal, names, parse_tcp_offset(tcp_offset) if tcp_offset else None,
-                          name)
+    source = export_source(calibration, config, tcp_offset, base=base_frame,
+                           flange=flange_frame, tcp=tcp_frame, camera_link=camera_link_frame,
+                           camera_optical=camera_frame, board=board_frame,
+                           link_to_optical=link_to_optical)
+    data = ExportInput.of(source.calibration, source.frame_names, source.tcp_offset, name)
     text = export(data, fmt)
     for note in data.notes():
         warn(note)
@@ -89,5 +65,5 @@ def export_cmd(
         sys.stdout.write(text)
         sys.stdout.flush()
         return
-    write_text_atomic(Path(out), text)
+    write_export(Path(out), text)
     say(f"wrote {out} ({fmt}: {data.published().parent} -> {data.published().child})")

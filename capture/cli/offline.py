@@ -9,7 +9,6 @@ from rich.table import Table
 from rich.text import Text
 
 from armcal.capture.cli.terminal import TerminalUI, console, handle_errors, say
-from armcal.capture.store.records import frame_id_for
 from armcal.core.errors import InputError
 
 
@@ -31,7 +30,7 @@ def import_cmd(
 ) -> None:
     """Make a session from a folder of images and a file of robot poses; the board is detected
     in each image as it is read (the detections are cached for solve)."""
-    from armcal.capture.workflows.importing import import_images
+    from armcal.capture.workflows.importing import frames_without_board, import_images
 
     ui = TerminalUI()
     summary = import_images(images_dir, poses, board, out, setup=setup,
@@ -41,12 +40,12 @@ def import_cmd(
         ui.warn(message)
     say(f"imported {summary.n_frames} frames ({summary.image_size[0]}x{summary.image_size[1]}, "
         f"{setup}) into {summary.session_path}")
-    missed = [k for k, (_, det) in enumerate(summary.inspections) if not det.get("found")]
+    missed = frames_without_board(summary)
     if summary.inspections:
         say(f"board found in {len(summary.inspections) - len(missed)} of "
             f"{len(summary.inspections)} frames (detections cached for solve)")
     if missed:
-        shown = ", ".join(frame_id_for(k + 1) for k in missed[:10])
+        shown = ", ".join(missed[:10])
         ui.warn(f"no board detected in {len(missed)} frame(s): {shown}"
                 f"{' ...' if len(missed) > 10 else ''}; `armcal detect {summary.session_path}` "
                 "shows why")

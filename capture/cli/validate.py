@@ -58,7 +58,7 @@ def validate_cmd(
                                    "drift, mm (default: the config's validation.drift_mm)."),
 ) -> None:
     """Validate a calibration on frames it was not solved from; exit 1 when it fails."""
-    from armcal.capture.store.cell_config import builtin_config_path, load_cell_config
+    from armcal.capture.workflows.config import load_cell
     from armcal.capture.workflows.validate import drift_between, thresholds_from, validate_session
 
     if calibration.is_dir() and not session_dir.is_dir() and not live:
@@ -68,7 +68,7 @@ def validate_cmd(
     ui = TerminalUI()
     cfg = None
     if config is not None or live:
-        cfg = load_cell_config(config or builtin_config_path())
+        cfg = load_cell(config)
     limits = thresholds_from(cfg.validation if cfg else None, rms_mm, p95_mm, rms_px)
     if live:
         from armcal.capture.cli.devices import open_arm, open_camera

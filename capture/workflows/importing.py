@@ -8,6 +8,7 @@ from functools import partial
 from pathlib import Path
 
 from armcal.capture.store.importer import ImportSummary, import_session
+from armcal.capture.store.records import frame_id_for
 from armcal.capture.store.yaml_io import load_board, load_intrinsics
 from armcal.capture.workflows.ui import UI, SilentUI
 from armcal.core.frames import Setup
@@ -39,3 +40,9 @@ def import_images(images_dir: Path, poses: Path, board_file: Path, out: Path, *,
             before_commit=lambda session, found: cache_detections(session, found, settings,
                                                                   ui.warn))
     return summary
+
+
+def frames_without_board(summary: ImportSummary) -> list[str]:
+    """The ids of the imported frames in which the board was not detected (in frame order)."""
+    return [frame_id_for(k + 1) for k, (_, det) in enumerate(summary.inspections)
+            if not det.get("found")]
