@@ -52,7 +52,7 @@ robot:
 
 camera:
   driver: v4l2               # v4l2 (a Linux camera through OpenCV) or sim
-  # The V4L2 adapter's own settings (drivers/v4l2_settings.py, V4L2Settings); device is required.
+  # The V4L2 adapter's own settings (drivers/v4l2/settings.py, V4L2Settings); device is required.
   v4l2:
     device: /dev/video0      # the device node (or an index: 0 = /dev/video0)
     fourcc: YUYV             # pixel format; MJPG for high frame rates over USB 2

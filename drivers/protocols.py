@@ -4,10 +4,10 @@ Frames and units: poses are ``T_base_tcp`` (4, 4) float64 in metres (design.md s
 joint angles radians; speeds m/s (linear) or rad/s (joint); every timestamp is seconds on the
 monotonic clock (``time.monotonic()``), so arm and camera times compare directly.
 
-Errors are the :mod:`solver.errors` family: :class:`~solver.errors.DeviceError` (not reachable,
-failed), :class:`~solver.errors.LinkLostError` (link dropped or deadline expired),
-:class:`~solver.errors.SafetyError` (refused or stopped for safety) and
-:class:`~solver.errors.ProtectiveStopError`, each with the cause in words.
+Errors are the :mod:`core.errors` family: :class:`~core.errors.DeviceError` (not reachable,
+failed), :class:`~core.errors.LinkLostError` (link dropped or deadline expired),
+:class:`~core.errors.SafetyError` (refused or stopped for safety) and
+:class:`~core.errors.ProtectiveStopError`, each with the cause in words.
 """
 
 from __future__ import annotations
@@ -119,7 +119,7 @@ class Arm(Protocol):
     """A robot arm the capture engine can step through poses.
 
     Every motion is checked against the arm's :class:`MotionLimits` and its safety state before
-    it starts; a refused motion raises :class:`~solver.errors.SafetyError` and nothing moves.
+    it starts; a refused motion raises :class:`~core.errors.SafetyError` and nothing moves.
     """
 
     limits: MotionLimits

@@ -4,9 +4,9 @@
 :class:`~armcal.capture.store.cell_config.CellConfig` names, from the settings the config already
 validated at load (nothing is parsed again here):
 
-- ``robot.driver: ur`` -> ``drivers.ur.URArm(cfg.robot.ur)`` (its limits and settle values
+- ``robot.driver: ur`` -> ``drivers.ur.arm.URArm(cfg.robot.ur)`` (its limits and settle values
   are ``robot.limits`` / ``robot.settle``);
-- ``camera.driver: v4l2`` -> ``drivers.v4l2.V4L2Camera(cfg.camera.v4l2)``;
+- ``camera.driver: v4l2`` -> ``drivers.v4l2.camera.V4L2Camera(cfg.camera.v4l2)``;
 - ``sim`` (both) -> one simulated cell (``drivers.sim.cell.build_sim_cell``): the arm and the
   camera of one config share it, whichever is asked for first.
 

@@ -3,10 +3,11 @@
 URDF/xacro joint, easy_handeye and easy_handeye2 calibration files (their loaders' layouts), a
 YAML for MoveIt configurations (read with xacro's ``load_yaml``) and UR poses ``p[...]``.
 
-Every format publishes the same transform first (:func:`~armcal.capture.export.common.published`):
-the camera in the robot base (eye-to-hand) or on the tool flange (eye-in-hand; on the TCP when
-the TCP offset is unknown), ending in the camera's link frame when its link-to-optical convention
-is named, else in its optical frame; the other forms follow as comments.
+Every format publishes the same transform first
+(:meth:`~armcal.capture.export.common.ExportInput.published`): the camera in the robot base
+(eye-to-hand) or on the tool flange (eye-in-hand; on the TCP when the TCP offset is unknown),
+ending in the camera's link frame when its link-to-optical convention is named, else in its
+optical frame; the other forms follow as comments.
 """
 
 from __future__ import annotations

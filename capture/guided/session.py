@@ -5,9 +5,9 @@ Phases (the plan is saved in ``SESSION/plan.yaml`` before anything moves, and ag
 second phase is planned):
 1. explore: the start pose and small tool rotations about two axes (the board stays in view);
 2. estimate the cell from those frames (quick solve) and plan candidates that keep the whole
-   board in view (:mod:`capture.planner`);
+   board in view (:mod:`capture.guided.planner`);
 3. capture candidates chosen by predicted information until the target or budget
-   (:mod:`capture.adaptive`).
+   (:mod:`capture.guided.adaptive`).
 """
 
 from __future__ import annotations

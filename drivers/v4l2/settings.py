@@ -84,7 +84,7 @@ class V4L2Settings(ConfigModel):
         readback_tolerance: a numeric read-back matches when
             ``abs(got - asked) <= readback_tolerance * max(1, abs(asked))``.
         strict: property names (from :data:`PROPERTY_NAMES`) whose mismatch raises
-            :class:`~solver.errors.DeviceError` instead of adding a warning.
+            :class:`~core.errors.DeviceError` instead of adding a warning.
     """
 
     device: Annotated[str | int, BeforeValidator(_device), Expect(_DEVICE_WORDS)] = Field(
@@ -133,7 +133,7 @@ class V4L2Settings(ConfigModel):
     def from_dict(cls, mapping: Mapping[str, Any], where: str) -> V4L2Settings:
         """Settings from a config mapping (e.g. a YAML ``camera.v4l2:`` section).
 
-        ``where`` names the source in error messages (``"configs/cameras/c920.yaml: camera"``).
+        ``where`` names the source in error messages (``"configs/ur_cell_example.yaml: camera"``).
         Raises InputError naming ``where`` and the offending key: unknown or missing keys,
         wrong types, values out of range, a manual value whose auto mode is not off.
         """

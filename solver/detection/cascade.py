@@ -10,8 +10,8 @@ Refinement: by default every corner is moved to the saddle point of a local quad
 Pixels: (0, 0) is the centre of the top-left pixel (OpenCV). Corner ids are those of
 solver/board.py: the board-frame position of ``corners_px[k]`` is
 ``board.corner_points()[ids[k]]``. Checkerboard order rules (including the cases where the
-180-degree flip is ambiguous) are in :mod:`solver.detection_checkerboard`; ChArUco ids come from
-the markers (:mod:`solver.detection_charuco`).
+180-degree flip is ambiguous) are in :mod:`solver.detection.checkerboard`; ChArUco ids come from
+the markers (:mod:`solver.detection.charuco`).
 """
 
 from __future__ import annotations

@@ -61,7 +61,7 @@ def find_charuco(grey: np.ndarray, board: BoardSpec, settings: DetectorSettings
 
     Returns:
         (corners_px (N, 2) float64 or None, ids (N,) int64 sorted, method, reason), as
-        :func:`solver.detection_checkerboard.find_checkerboard`.
+        :func:`solver.detection.checkerboard.find_checkerboard`.
     """
     detector = _detector(board)
     need = settings.min_charuco_corners
