@@ -60,6 +60,7 @@ class Residuals:
         rms_px: RMS corner distance in sample: after the per-frame pose corrections
             (``poses_corrected``; else with the poses as reported), over the ``n_corners_used``
             of ``n_corners_total`` corners of the used frames it kept.
+        p95_px: 95th percentile of the same corner distances (px).
         rms_reported_poses_px: over every corner of the used frames with the robot poses as
             reported (no corrections, nothing rejected): what a new frame sees at best.
         corner_sigma_px: the corner noise (px per coordinate) estimated from the residuals.
@@ -69,6 +70,7 @@ class Residuals:
     rms_px: float = stored(decimals=5)
     n_corners_used: int | None = stored(omit_none=True, default=None)
     n_corners_total: int | None = stored(omit_none=True, default=None)
+    p95_px: float | None = stored(decimals=5, omit_none=True, default=None)
     rms_reported_poses_px: float | None = stored(decimals=5, omit_none=True, default=None)
     corner_sigma_px: float = stored(decimals=5, default=float("nan"))
     per_frame_rms_px: dict[str, float] = stored(decimals=4, default_factory=dict)

@@ -85,8 +85,10 @@ def build_fit(problem, opt, guess, L, f, rows, run) -> SolverFit:
     n_total = int(sum(problem.observations[i].corner_ids.size for i in frames))
     n_used = int(rows.size // 2) if rows is not None else int(P)
     sigma = run.robot_sigma
+    corner_px = np.sqrt(np.sum(rc.reshape(-1, 2) ** 2, axis=1)) * run.sigma_px  # (n,) px
     residuals = Residuals(
-        rms_px=float(np.sqrt(np.mean(np.sum(rc.reshape(-1, 2) ** 2, axis=1))) * run.sigma_px),
+        rms_px=float(np.sqrt(np.mean(corner_px ** 2))),
+        p95_px=float(np.percentile(corner_px, 95)),
         n_corners_used=n_used, n_corners_total=n_total,
         rms_reported_poses_px=_reported_pose_rms(problem, frames, f.theta, L),
         corner_sigma_px=corner_post,

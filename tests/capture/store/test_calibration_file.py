@@ -48,6 +48,18 @@ def test_reader_then_writer_gives_the_same_mapping(solved):
     assert again == data
 
 
+def test_a_field_of_a_section_is_a_key_of_the_file(solved, tmp_path):
+    """Adding a number to the file is declaring it on the solver's type: ``p95_px`` was added
+    as one field of ``Residuals`` and the line that computes it."""
+    fit = solved.fit
+    path = tmp_path / "calibration.yaml"
+    save_calibration(path, solved.calibration)
+    written = yaml.safe_load(path.read_text())["residuals"]
+    assert written["p95_px"] == round(fit.residuals.p95_px, 5)
+    assert fit.residuals.rms_px / 2 < fit.residuals.p95_px < 4 * fit.residuals.rms_px
+    assert load_calibration(path).residuals.p95_px == written["p95_px"]
+
+
 def test_the_file_holds_the_solvers_numbers(solved):
     cal, result = solved.calibration, solved.fit
     np.testing.assert_allclose(cal.hand_eye.T_mount_camera, result.hand_eye.T_mount_camera,
