@@ -91,7 +91,7 @@ def quick_estimate(setup: str, board: BoardSpec, intrinsics: Intrinsics | None,
     floor = unc.floor or (0.0, 0.0)
     return QuickEstimate(model, np.asarray(axis.translation_std_mm),
                          np.asarray(axis.rotation_std_deg), len(result.used_frames),
-                         float(result.corner_sigma_posterior_px), floor[0] * 1e3,
+                         float(result.residuals.corner_sigma_px), floor[0] * 1e3,
                          float(np.degrees(floor[1])))
 
 

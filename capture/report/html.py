@@ -183,23 +183,22 @@ def _square_and_intrinsics(data) -> str:
 def _solver(data) -> str:
     cal = data.calibration
     s = cal.solver
-    obs = s.observability or {}
-    res = cal.residuals
+    c, obs, res, robot = s.convergence, s.observability, cal.residuals, cal.robot_error
     rows = [["converged", "<span class='pass'>yes</span>" if s.converged else
              "<span class='fail'>no</span>"], ["message", e(s.message)],
-            ["cost function", e(s.cost)], ["initial guess", e(s.initial_method)],
-            ["initial cost", num(s.initial_cost, 4)],
-            ["final cost", num(s.final_cost, 4)], ["iterations", e(s.iterations)],
+            ["cost function", e(c.cost)], ["initial guess", e(c.initial_method)],
+            ["initial cost", num(c.initial_cost, 4)],
+            ["final cost", num(c.final_cost, 4)], ["iterations", e(c.iterations)],
             ["reprojection RMS px", num(res.rms_px, 4)],
             ["corner noise px (a posteriori)", num(res.corner_sigma_px, 4)],
-            ["robot sigma mm / deg", f"{num(s.robot_sigma_translation_mm, 4)} / "
-                                     f"{num(s.robot_sigma_rotation_deg, 4)}"],
-            ["max rotation between poses deg", num(obs.get("max_rotation_deg"), 1)],
-            ["rotation axis spread deg", num(obs.get("axis_spread_deg"), 1)],
-            ["condition number", e(obs.get("condition_number"))],
+            ["robot sigma mm / deg", "poses taken as exact" if robot is None else
+             f"{num(robot.translation_mm, 4)} / {num(robot.rotation_deg, 4)}"],
+            ["max rotation between poses deg", num(obs and obs.max_rotation_deg, 1)],
+            ["rotation axis spread deg", num(obs and obs.axis_spread_deg, 1)],
+            ["condition number", e(obs and obs.condition_number)],
             ["weakly determined", (f"<span class='warntext'>{e(', '.join(s.weak_parameters))}"
                                    "</span>") if s.weak_parameters else "none"]]
-    rows += [["note", e(n)] for n in obs.get("notes") or []]
+    rows += [["note", e(n)] for n in (obs.notes if obs is not None else ())]
     half = (len(rows) + 1) // 2
     pairs = [a + b for a, b in zip(rows[:half], rows[half:] + [["", ""]])]
     out = table(["solver", "value", "", "value"], pairs, left=(0, 1, 2, 3))
