@@ -11,6 +11,9 @@ into exit codes (``exit_code`` below); library code raises and never exits.
 - :class:`SafetyError` (exit 1): a motion was refused or stopped for safety (workspace, speed,
   protective or emergency stop).
 - :class:`ValidationFailed` (exit 1): a calibration did not meet its validation thresholds.
+- :class:`NeedsAttention` (exit 3): a calibration was written, but its verdict says it needs
+  attention (a parameter the frames pulled beyond its prior was held; the file names the other
+  answer).
 """
 
 from __future__ import annotations
@@ -62,6 +65,13 @@ class ValidationFailed(ArmcalError):
     """A calibration did not meet its validation thresholds."""
 
     exit_code = 1
+
+
+class NeedsAttention(ArmcalError):
+    """A calibration was written but needs attention before it is used (its verdict says
+    why)."""
+
+    exit_code = 3
 
 
 def short_repr(value: Any) -> str:

@@ -27,6 +27,7 @@ from armcal.solver.cross_validation import CrossValidation
 from armcal.solver.findings import findings
 from armcal.solver.fit import Fit
 from armcal.solver.observability import ObservabilityReport, check_problem, information_report
+from armcal.solver.prior_choice import PriorDecision
 from armcal.solver.problem import CalibrationProblem
 
 
@@ -95,6 +96,25 @@ class PoseModelChoice:
 
 
 @dataclass(frozen=True)
+class Verdict:
+    """The calibration's verdict before validation (the calibration file's ``verdict``):
+    ``status`` ``"ok"`` or ``"needs attention"`` (a parameter the frames pulled beyond
+    3 prior sigmas was held: the answer is the prior's, the other one is named), and why."""
+
+    status: str = stored()
+    reasons: tuple[str, ...] = stored(default=())
+
+    @property
+    def needs_attention(self) -> bool:
+        return self.status != "ok"
+
+
+def verdict_of(decisions: tuple[PriorDecision, ...]) -> Verdict:
+    reasons = tuple(f"{d.quantity}: {d.reason}" for d in decisions if d.pulled)
+    return Verdict("needs attention" if reasons else "ok", reasons)
+
+
+@dataclass(frozen=True)
 class Analysis:
     """The diagnostics of one fit.
 
@@ -107,6 +127,9 @@ class Analysis:
         square_size_prior: the square's prior and solution (None when it was fixed).
         pose_model: the pose-model choice, when one was made.
         cross_validation: held-out error, when computed.
+        prior_decisions: the square size and intrinsics held at their priors or refined, and
+            why (:mod:`armcal.solver.prior_choice`).
+        verdict: ok, or needs attention and why.
     """
 
     observability: ObservabilityReport | None
@@ -116,18 +139,52 @@ class Analysis:
     square_size_prior: SquarePrior | None = None
     pose_model: PoseModelChoice | None = None
     cross_validation: CrossValidation | None = None
+    prior_decisions: tuple[PriorDecision, ...] = ()
+    verdict: Verdict = Verdict("ok")
 
 
 def analyse(problem: CalibrationProblem, fit: Fit, *, pose_model: PoseModelChoice | None = None,
             cross_validation: CrossValidation | None = None,
+            prior_decisions: tuple[PriorDecision, ...] = (),
             extra_findings: tuple[str, ...] = ()) -> Analysis:
     """The diagnostics of ``fit`` (a solution of ``problem``); ``pose_model``,
-    ``cross_validation`` and ``extra_findings`` come from the steps that computed them."""
-    return Analysis(observability_of(problem, fit), findings(fit) + tuple(extra_findings),
-                    start_shift_of(fit), robot_error_of(fit), square_prior_of(fit), pose_model,
-                    cross_validation)
+    ``cross_validation``, ``prior_decisions`` and ``extra_findings`` come from the steps that
+    computed them."""
+    observability = observability_of(problem, fit)
+    return Analysis(observability,
+                    findings(fit) + geometry_findings(observability, fit)
+                    + tuple(extra_findings), start_shift_of(fit), robot_error_of(fit),
+                    square_prior_of(fit), pose_model, cross_validation, tuple(prior_decisions),
+                    verdict_of(tuple(prior_decisions)))
 
 
+#: Board tilts (seen from the camera) spanning less than this let the focal length and the
+#: square size trade against the camera's depth.
+NARROW_TILT_DEG = 30.0
+
+
+def tilt_span_deg(fit: Fit) -> float | None:
+    """Largest angle (deg) between the board's normals seen from the camera in two used frames
+    (the closed-form start's PnP poses); None without them."""
+    guess = fit.initial_guess
+    if guess is None:
+        return None
+    normals = np.array([guess.T_camera_board[f][:3, 2] for f in fit.frames.used
+                        if f in guess.T_camera_board])
+    if len(normals) < 2:
+        return None
+    return float(np.degrees(np.arccos(np.clip(normals @ normals.T, -1.0, 1.0).min())))
+
+
+def geometry_findings(observability: ObservabilityReport, fit: Fit) -> tuple[str, ...]:
+    """Weak geometry named with its number and the remedy."""
+    span = tilt_span_deg(fit)
+    if span is None or span >= NARROW_TILT_DEG:
+        return ()
+    return (f"the board's tilts seen from the camera span only {span:.0f} deg (tool rotations "
+            f"up to {observability.max_rotation_deg:.0f} deg): the camera's depth trades off "
+            "against the focal length and the square size; add poses that tilt the board "
+            f"{NARROW_TILT_DEG:.0f} deg or more from the others",)
 def observability_of(problem: CalibrationProblem, fit: Fit) -> ObservabilityReport:
     """The pre-solve checks on the fit's frames, with condition number and weakly determined
     parameters from the fit's information matrix."""

@@ -173,6 +173,9 @@ class Fit:
             model estimated, kept for the error bars' floor (armcal.solver.model_choice);
         tcp_centre_m: (3,) mean reported tool position of the used frames in base (m);
         initial_guess: the closed-form start (so that a second solve need not compute it).
+        choice_covariance: (13, 13) spread of the choices the answer rests on (a group held at
+            its prior, an alternative that predicts as well; :mod:`armcal.solver.prior_choice`),
+            small-angle axes as the error bars', added to them; None: none.
     """
 
     hand_eye: HandEye
@@ -201,6 +204,7 @@ class Fit:
     information: np.ndarray | None = field(default=None, repr=False)
     free_names: tuple[str, ...] = ()
     initial_guess: InitialGuess | None = field(default=None, repr=False, compare=False)
+    choice_covariance: np.ndarray | None = field(default=None, repr=False, compare=False)
 
     @property
     def setup(self) -> Setup:

@@ -96,7 +96,8 @@ def choose_pose_model(problem: CalibrationProblem, robust: Fit, folds: int,
                            f"the poses as reported {b:.3f} px)")
     level = robust.robot_sigma
     fit = dataclasses.replace(exact, arm_level=level, frames=dataclasses.replace(
-        exact.frames, rejected=robust.frames.rejected))
+        exact.frames, rejected=robust.frames.rejected),
+        choice_covariance=robust.choice_covariance)
     finding = (f"the robot poses as reported predict frames left out better ({b:.3f} px) than "
                f"the per-frame pose-correction model ({a:.3f} px): this arm's errors are shared "
                "by nearby poses, so the solution takes its poses as exact; the arm's level "

@@ -135,7 +135,12 @@ def _core(x: np.ndarray, k: float = OUTLYING_SD) -> np.ndarray:
     return np.all(np.abs(x - med)[:, ok] <= k * mad[ok], axis=1)
 
 
-def _measures(base: str, floor: tuple[float, float] | None, cost: str) -> str:
+def _measures(base: str, floor: tuple[float, float] | None, cost: str,
+              choice: np.ndarray | None = None) -> str:
+    if choice is not None:
+        base += ("; plus the spread of the choices the answer rests on (a parameter held at its "
+                 "prior carries the prior's part of a free fit's error bars; an alternative "
+                 "that predicts as well lies at 1.4 sigma)")
     if floor is None:
         return base + f"; the {cost} cost takes the robot poses as exact"
     if cost != "robust":
@@ -155,10 +160,12 @@ def _measures(base: str, floor: tuple[float, float] | None, cost: str) -> str:
 
 
 def _summarise(method, measures, setup, params13, samples13, cov_param, n_mc, rng,
-               floor=None, tcp_centre=None, **kw):
+               floor=None, tcp_centre=None, choice=None, **kw):
     """Build :class:`Uncertainty` from (13,) params and either (B, 13) samples (bootstrap) or
     a (13, 13) parameter covariance (jacobian); the arm's common-mode ``floor`` (m, rad per
-    axis) is added to both transforms (:func:`armcal.solver.arm_floor.floor_covariance`)."""
+    axis) is added to both transforms (:func:`armcal.solver.arm_floor.floor_covariance`), and
+    the spread of the choices the answer rests on, ``choice`` ((13, 13) small-angle axes:
+    ``Fit.choice_covariance``, :mod:`armcal.solver.prior_choice`)."""
     rotations = (StateIndex.camera_rotation, StateIndex.board_rotation)
     if samples13 is not None:
         s = samples13.copy()
@@ -180,6 +187,12 @@ def _summarise(method, measures, setup, params13, samples13, cov_param, n_mc, rn
     if floor is not None:
         add = floor_covariance(params13, setup, floor, tcp_centre)
         cov_axes, cov_param = cov_axes + add, cov_param + add
+    if choice is not None:
+        M = np.eye(N_TRANSFORMS_AND_SCALE)
+        for sl in rotations:
+            M[sl, sl] = left_jacobian(params13[sl])
+        M_inv = np.linalg.inv(M)
+        cov_axes, cov_param = cov_axes + choice, cov_param + M_inv @ choice @ M_inv.T
     out = {}
     for name, sl in zip(Setup(setup).transform_names, (StateIndex.camera, StateIndex.board),
                         strict=True):
@@ -197,10 +210,12 @@ def jacobian_uncertainty(result: Fit, n_monte_carlo: int = 4000,
     if result.covariance is None:
         raise ArmcalError(f"no covariance in the result: {result.covariance_note}")
     floor, ts = _floor_of(result), StateIndex.transforms_and_scale
-    return _summarise("jacobian", _measures(JACOBIAN_MEASURES, floor, result.cost), result.setup,
+    return _summarise("jacobian", _measures(JACOBIAN_MEASURES, floor, result.cost,
+                                                 result.choice_covariance), result.setup,
                       result.parameters[ts], None, result.covariance[ts, ts], n_monte_carlo,
                       np.random.default_rng(seed), floor=floor,
-                      tcp_centre=result.tcp_centre_m, seed=seed)
+                      tcp_centre=result.tcp_centre_m, choice=result.choice_covariance,
+                      seed=seed)
 
 
 # --- bootstrap ----------------------------------------------------------------------------
@@ -313,8 +328,8 @@ def bootstrap(problem: CalibrationProblem, result: Fit, n_resamples: int = 100,
     floor = _floor_of(result)
     base = BOOTSTRAP_MEASURES if not one_step else BOOTSTRAP_MEASURES.replace(
         "each re-solved", "each solved by one Gauss-Newton step from the solution")
-    return _summarise("bootstrap", _measures(base, floor, result.cost),
+    return _summarise("bootstrap", _measures(base, floor, result.cost, result.choice_covariance),
                       result.setup, params, good, None, n_monte_carlo, rng, floor=floor,
-                      tcp_centre=result.tcp_centre_m,
+                      tcp_centre=result.tcp_centre_m, choice=result.choice_covariance,
                       n_resamples=n_resamples,
                       n_failed=n_resamples - good.shape[0], seed=seed)

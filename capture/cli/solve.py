@@ -88,6 +88,11 @@ def solve_cmd(
     outcome = solve_session(session_dir, request, TerminalUI())
     print_summary(outcome.calibration)
     say(f"wrote {outcome.written_to}")
+    verdict = outcome.calibration.verdict
+    if verdict is not None and verdict.needs_attention:
+        from armcal.core.errors import NeedsAttention
+
+        raise NeedsAttention(f"{outcome.written_to}: " + "; ".join(verdict.reasons))
 
 
 def _check_writable(target: Path) -> None:

@@ -87,6 +87,8 @@ def print_summary(cal) -> None:
         say(f"the camera moved {shift.moved_from_closed_form_start_mm:.2f} mm / "
             f"{shift.moved_from_closed_form_start_deg:.3f} deg from the closed-form start "
             f"({cal.solver.convergence.initial_method})")
+    for decision in cal.prior_decisions:
+        say(f"{decision.quantity}: {decision.decision} ({decision.reason})")
     for note in cal.frames.rejected:
         warn(f"frame {note.frame} rejected: {note.reason}")
     for note in cal.frames.not_detected:
@@ -97,3 +99,6 @@ def print_summary(cal) -> None:
         warn(f"weakly determined by these poses: {name}")
     for message in cal.warnings:
         warn(message)
+    if cal.verdict is not None:
+        say(f"verdict: {cal.verdict.status}" + (": " + "; ".join(cal.verdict.reasons)
+                                                 if cal.verdict.reasons else ""))

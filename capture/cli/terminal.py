@@ -23,7 +23,7 @@ import typer
 from rich.console import Console
 from rich.text import Text
 
-from armcal.core.errors import ArmcalError
+from armcal.core.errors import ArmcalError, NeedsAttention
 
 console = Console(soft_wrap=True)
 err_console = Console(stderr=True)
@@ -91,6 +91,9 @@ def handle_errors(func):
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 return func(*args, **kwargs)
+        except NeedsAttention as exc:
+            fail_line("needs attention", _one_line(str(exc)))
+            raise typer.Exit(exc.exit_code) from None
         except ArmcalError as exc:
             fail_line("error", _one_line(str(exc)))
             raise typer.Exit(exc.exit_code) from None

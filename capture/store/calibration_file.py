@@ -48,6 +48,7 @@ from armcal.solver.analysis import (
     RobotErrorLevel,
     SquarePrior,
     StartShift,
+    Verdict,
     intrinsics_change,
 )
 from armcal.solver.camera_model import Intrinsics
@@ -56,6 +57,7 @@ from armcal.solver.fit import Convergence, Fit, FrameNote, FrameUse, PoseCorrect
 from armcal.solver.handeye import HandEye
 from armcal.solver.intrinsics import intrinsics_from_dict, intrinsics_to_dict
 from armcal.solver.observability import ObservabilityReport
+from armcal.solver.prior_choice import PriorDecision
 from armcal.solver.problem import SolveOptions
 from armcal.solver.uncertainty import Uncertainty
 
@@ -106,7 +108,8 @@ NOT_RECORDED = SolverReport(Convergence(True, "not recorded", "unknown", "unknow
                                         float("nan"), float("nan"), 0))
 
 #: The file's sections that are read and written by armcal.core.schema: key -> type.
-SECTIONS = {"square_size_prior": SquarePrior | None, "uncertainty": Uncertainty | None,
+SECTIONS = {"verdict": Verdict | None, "prior_decisions": tuple[PriorDecision, ...],
+            "square_size_prior": SquarePrior | None, "uncertainty": Uncertainty | None,
             "uncertainty_jacobian": Uncertainty | None, "robot_error": RobotErrorLevel | None,
             "residuals": Residuals, "cross_validation": CrossValidation | None,
             "frames": FrameUse, "robot_pose_corrections": dict[str, PoseCorrection],
@@ -138,6 +141,8 @@ class CalibrationFile:
         frame_names: the cell's ROS frame names and the camera's link-to-optical convention.
         tcp_offset: the TCP on the flange the poses were reported with (None: not recorded).
         cell: what identifies the cell (robot and camera as configured), when recorded.
+        verdict: ok or needs attention, and why (None: a file from before verdicts).
+        prior_decisions: the square size and intrinsics held at their priors or refined.
     """
 
     hand_eye: HandEye
@@ -159,6 +164,8 @@ class CalibrationFile:
     frame_names: FrameNames = field(default_factory=FrameNames)
     tcp_offset: TcpOffsetRecord | None = None
     cell: dict = field(default_factory=dict)
+    verdict: Verdict | None = None
+    prior_decisions: tuple[PriorDecision, ...] = ()
 
     # ---- facts used by validate and report ------------------------------------------------
     @property
@@ -229,7 +236,8 @@ class CalibrationFile:
                    fit.pose_corrections(), solver, analysis.cross_validation, dict(inputs),
                    analysis.robot_error, analysis.square_size_prior,
                    fit.intrinsics_given if fit.intrinsics_refined else None,
-                   tuple(analysis.findings))
+                   tuple(analysis.findings), verdict=analysis.verdict,
+                   prior_decisions=tuple(analysis.prior_decisions))
 
     def with_session_facts(self, session, names: FrameNames | None = None) -> CalibrationFile:
         """This record with the session's TCP offset (from its frame records) and cell, and the
@@ -318,7 +326,9 @@ class CalibrationFile:
                    sections.get("solver", NOT_RECORDED), sections.get("cross_validation"),
                    sections.get("inputs", {}), sections.get("robot_error"),
                    sections.get("square_size_prior"), given, sections.get("warnings", ()), path,
-                   frame_names=names, tcp_offset=tcp, cell=sections.get("cell", {}))
+                   frame_names=names, tcp_offset=tcp, cell=sections.get("cell", {}),
+                   verdict=sections.get("verdict"),
+                   prior_decisions=sections.get("prior_decisions", ()))
 
 
 def load_calibration(path: Path) -> CalibrationFile:

@@ -195,6 +195,7 @@ def solve_session(session_dir: Path, request: SolveRequest | None = None,
 def _solve_session(session_dir: Path, request: SolveRequest, ui: UI,
                    names: FrameNames) -> SolveOutcome:
     from armcal.solver.analysis import analyse
+    from armcal.solver.prior_choice import hold_or_refine
     from armcal.solver.refine import solve
     from armcal.solver.uncertainty import bootstrap, jacobian_uncertainty
 
@@ -209,8 +210,11 @@ def _solve_session(session_dir: Path, request: SolveRequest, ui: UI,
     options = request.options(sp.intrinsics_source == "estimated")
     with ui.progress("solving"):
         fit = solve(sp.problem, options)
-    problem, fit, cv, notes, pose_model = _pose_model_and_cross_validation(sp.problem, fit,
-                                                                           request, ui)
+    folds, _ = cross_validation_folds(request.folds, len(fit.used_frames))
+    with ui.progress("square size and intrinsics: held at their priors or refined"):
+        priors = hold_or_refine(sp.problem, fit, folds, request.seed)
+    problem, fit, cv, notes, pose_model = _pose_model_and_cross_validation(
+        sp.problem, priors.fit, request, ui)
     jac = jacobian_uncertainty(fit, seed=request.seed) if fit.covariance is not None else None
     boot = None
     if request.n_bootstrap > 0:
@@ -227,6 +231,7 @@ def _solve_session(session_dir: Path, request: SolveRequest, ui: UI,
                 notes = (*notes, f"{exc} (too few frames for resampling?): the error "
                          "bars are the Jacobian's")
     analysis = analyse(problem, fit, pose_model=pose_model, cross_validation=cv,
+                       prior_decisions=priors.decisions,
                        extra_findings=notes + cross_validation_findings(cv, fit))
     inputs = {"session": str(Path(session_dir)), "session_id": session.header.session_id,
               "session_content_hash": sp.content_hash,
@@ -251,6 +256,10 @@ def _pose_model_and_cross_validation(problem, fit: Fit, request: SolveRequest, u
     folds, note = cross_validation_folds(request.folds, len(fit.used_frames))
     if not compare or folds < 2:
         cv, notes = run_cross_validation(problem, fit, request.folds, request.seed, ui)
+        if compare:  # asked for the choice, but it needs cross-validation: say what is used
+            notes = (*notes, "robot pose model: per-frame corrections, not compared with the "
+                     "poses as reported (that choice needs cross-validation: --folds 2 or "
+                     "more and enough frames)")
         return problem, fit, cv, notes, None
     try:
         with ui.progress(f"robot pose model: {folds}-fold cross-validation of both"):

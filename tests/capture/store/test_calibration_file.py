@@ -100,6 +100,6 @@ def test_the_contracts_minimal_file_is_read(solved):
                                     "intrinsics")}
     minimal["T_base_camera"] = {"matrix": full["T_base_camera"]["matrix"]}
     cal = CalibrationFile.from_dict(minimal, "minimal.yaml")
-    np.testing.assert_allclose(cal.hand_eye.T_mount_camera,
-                               solved.calibration.hand_eye.T_mount_camera)
+    np.testing.assert_allclose(cal.hand_eye.T_mount_camera,  # written to 12 decimals
+                               solved.calibration.hand_eye.T_mount_camera, rtol=0, atol=5e-13)
     assert cal.frames.used == () and cal.uncertainty is None
