@@ -183,9 +183,9 @@ def test_arm_link_lost_after_the_arm_part_is_not_ready(monkeypatch):
         return report
 
     monkeypatch.setattr(camera, "open", open_then_drop)
-    from armcal.capture.store import cell_config
+    from armcal.capture.workflows import config
 
-    monkeypatch.setattr(cell_config, "load_cell_config", lambda path: cfg)  # this cell, once
+    monkeypatch.setattr(config, "load_cell", lambda path=None: cfg)  # this cell, once
     result = _check()
     assert result.exit_code == 1, result.output
     assert "not ready: arm: the link was lost after the arm was checked" in result.output
