@@ -22,14 +22,6 @@ from armcal.capture.cli.options import (
 from armcal.capture.cli.terminal import handle_errors, say, warn
 
 
-def frame_names_from(start, config: Path | None, **options):
-    """:func:`armcal.capture.workflows.frame_names.frame_names_from`, imported when called (kept
-    here for ``armcal.capture.cli.solve``, which imports it from this module)."""
-    from armcal.capture.workflows.frame_names import frame_names_from as resolve
-
-    return resolve(start, config, **options)
-
-
 @handle_errors
 def export_cmd(
     calibration: Path = typer.Argument(..., help="Calibration YAML written by armcal solve."),
