@@ -1,19 +1,25 @@
 """armcal on realistic simulated cells: the arm's kinematic errors, factory intrinsics a little
 off, a board a little off its nominal size. Do the error bars cover the truth?
 
-Run: ``python bench/bench_realistic.py [--cells 24] [--resamples 100] [--seed 300]``.
+Run: ``python bench/bench_realistic.py [--cells 24] [--resamples 100] [--seed 300] [--exact]``.
 
-Each cell (:func:`armcal.solver.synthetic.make_scene`): both setups alternately, 12-30 frames, a
+Each cell (:func:`armcal.solver.synthetic.make_scene`): both setups alternately, 8-30 frames, a
 UR10e whose DH parameters are perturbed so that its reported tool pose is 0.5-3 mm RMS from the
 true one (smooth in the pose, like a real arm), the intrinsics handed to the solver 0-1.5 % off
 in focal length (and 400 x that in px of principal point), the nominal square size 0-3 % off,
-corner noise 0.15 px, repeatability 0.05 mm / 0.01 deg.
+board tilts up to 35 deg (every third cell narrow: 8-15 deg), corner noise 0.15 px,
+repeatability 0.05 mm / 0.01 deg.
+
+``--exact``: exact-model cells instead: exact kinematics (the arm repeats to 0.05 mm / 0.01
+deg), the given intrinsics exact, the nominal square exact, 20 frames; the error is compared with
+the Cramer-Rao bound of the robust model (the CRB columns: RMS error over RMS bound).
 
 Estimators, each on the same frames:
 
-- armcal: the default solve (robust cost, the arm's error level estimated from the data, the
-  given intrinsics refined under the factory prior, the square size under its 1 % prior, the
-  robot pose model chosen by 5-fold cross-validation), with its bootstrap error bars
+- armcal: the default solve as ``armcal solve`` runs it (robust cost, the arm's error level
+  estimated from the data, the square size and the given intrinsics held at their priors unless
+  the frames determine them and predict better (armcal.solver.prior_choice), the robot pose
+  model chosen by 5-fold cross-validation), with its bootstrap error bars
   (``--resamples``, common-mode floor included); beside it the same solve with the per-frame
   pose corrections always kept;
 - plain BA: least squares over every corner with the robot poses exact, the intrinsics as given,
@@ -35,8 +41,10 @@ import numpy as np
 
 from armcal.core.transforms import rotation_angle_between
 from armcal.solver.analysis import analyse
+from armcal.solver.cramer_rao import cramer_rao_bound
 from armcal.solver.initial_guess import initial_guess
 from armcal.solver.model_choice import choose_pose_model
+from armcal.solver.prior_choice import hold_or_refine
 from armcal.solver.priors import FACTORY_INTRINSICS_PRIOR
 from armcal.solver.problem import SolveOptions
 from armcal.solver.refine import solve
@@ -47,15 +55,20 @@ ARMCAL = SolveOptions(refine_intrinsics=True, intrinsics_prior=FACTORY_INTRINSIC
 PLAIN = SolveOptions(cost="plain")
 
 
-def cells(n: int, seed0: int):
-    """``n`` (seed, SceneConfig) of realistic cells."""
+def cells(n: int, seed0: int, exact: bool = False):
+    """``n`` (seed, SceneConfig) of realistic cells (or exact-model ones)."""
     rng = np.random.default_rng(seed0)
     for k in range(n):
-        yield seed0 + k, SceneConfig(setup=("eye-to-hand", "eye-in-hand")[k % 2],
-                                     n_poses=int(rng.integers(12, 31)),
+        setup = ("eye-to-hand", "eye-in-hand")[k % 2]
+        if exact:
+            yield seed0 + k, SceneConfig(setup=setup, n_poses=20)
+            continue
+        yield seed0 + k, SceneConfig(setup=setup, n_poses=int(rng.integers(8, 31)),
                                      nominal_factor=1 + rng.uniform(-0.03, 0.03),
                                      kinematic_error_mm=rng.uniform(0.5, 3.0),
-                                     focal_error=rng.uniform(-0.015, 0.015))
+                                     focal_error=rng.uniform(-0.015, 0.015),
+                                     max_tilt_deg=float(rng.uniform(8, 15)) if k % 3 == 2
+                                     else 35.0)
 
 
 def camera_error(T: np.ndarray, truth) -> tuple[float, float]:
@@ -70,7 +83,8 @@ def run_cell(seed: int, cfg: SceneConfig, resamples: int) -> dict:
     guess = initial_guess(problem)
     t0 = time.perf_counter()
     robust = solve(problem, ARMCAL, guess=guess)
-    choice = choose_pose_model(problem, robust, folds=5, seed=seed)
+    held = hold_or_refine(problem, robust, folds=5, seed=seed)
+    choice = choose_pose_model(problem, held.fit, folds=5, seed=seed)
     res = choice.fit
     boot = bootstrap(choice.problem, res, n_resamples=resamples, seed=seed, workers=2)
     seconds = time.perf_counter() - t0
@@ -79,7 +93,7 @@ def run_cell(seed: int, cfg: SceneConfig, resamples: int) -> dict:
     sd_t = float(np.linalg.norm(axis.translation_std_mm))
     sd_r = float(np.linalg.norm(axis.rotation_std_deg))
     plain = solve(problem, PLAIN, guess=guess)
-    return {"seed": seed, "setup": cfg.setup, "frames": cfg.n_poses,
+    return {"seed": seed, "setup": cfg.setup, "frames": cfg.n_poses, "tilt": cfg.max_tilt_deg,
             "kin_mm": truth.kinematic_rms_mm, "focal_pct": cfg.focal_error * 100,
             "square_pct": (cfg.nominal_factor - 1) * 100, "err_mm": e_t, "err_deg": e_r,
             "sd_mm": sd_t, "sd_deg": sd_r, "ratio": e_t / sd_t, "ratio_rot": e_r / sd_r,
@@ -88,7 +102,12 @@ def run_cell(seed: int, cfg: SceneConfig, resamples: int) -> dict:
             "robot_mm": robust.robot_sigma.translation_m * 1e3, "seconds": seconds,
             "model": "reported" if choice.chosen == "poses as reported" else "corrections",
             "corr_mm": camera_error(robust.hand_eye.T_mount_camera, truth)[0],
-            "warnings": len(analyse(choice.problem, res).findings + choice.findings)}
+            "warnings": len(analyse(choice.problem, res).findings + choice.findings),
+            "held": "/".join(d.quantity.split()[0] for d in held.decisions
+                             if d.decision == "held") or "-",
+            "attention": any(d.pulled for d in held.decisions),
+            "crb_mm": float(np.linalg.norm(cramer_rao_bound(problem, truth).camera
+                                           .position_std_mm))}
 
 
 def main() -> None:
@@ -96,19 +115,22 @@ def main() -> None:
     ap.add_argument("--cells", type=int, default=24)
     ap.add_argument("--resamples", type=int, default=100)
     ap.add_argument("--seed", type=int, default=300)
+    ap.add_argument("--exact", action="store_true", help="exact-model cells (against the CRB)")
     args = ap.parse_args()
     t0 = time.perf_counter()
-    rows = [run_cell(seed, cfg, args.resamples) for seed, cfg in cells(args.cells, args.seed)]
-    print("| cell | setup | frames | arm error mm | focal off | square off | pose model | "
-          "armcal mm | 1-sigma mm | error / 1-sigma | rot error / 1-sigma | corrections only mm "
-          "| plain BA mm | PARK mm | arm level est. mm/axis |")
-    print("| --- " * 15 + "|")
+    rows = [run_cell(seed, cfg, args.resamples)
+            for seed, cfg in cells(args.cells, args.seed, args.exact)]
+    print("| cell | setup | frames | tilt deg | arm error mm | focal off | square off | held | "
+          "pose model | armcal mm | 1-sigma mm | error / 1-sigma | rot error / 1-sigma | "
+          "CRB mm | corrections only mm | plain BA mm | PARK mm | arm level est. mm/axis |")
+    print("| --- " * 18 + "|")
     for r in rows:
-        print(f"| {r['seed']} | {r['setup']} | {r['frames']} | {r['kin_mm']:.2f} | "
-              f"{r['focal_pct']:+.2f} % | {r['square_pct']:+.2f} % | {r['model']} | "
+        print(f"| {r['seed']} | {r['setup']} | {r['frames']} | {r['tilt']:.0f} | "
+              f"{r['kin_mm']:.2f} | {r['focal_pct']:+.2f} % | {r['square_pct']:+.2f} % | "
+              f"{r['held']}{' (!)' if r['attention'] else ''} | {r['model']} | "
               f"{r['err_mm']:.2f} | {r['sd_mm']:.2f} | {r['ratio']:.2f} | "
-              f"{r['ratio_rot']:.2f} | {r['corr_mm']:.2f} | {r['plain_mm']:.2f} | "
-              f"{r['park_mm']:.1f} | {r['robot_mm']:.2f} |")
+              f"{r['ratio_rot']:.2f} | {r['crb_mm']:.2f} | {r['corr_mm']:.2f} | "
+              f"{r['plain_mm']:.2f} | {r['park_mm']:.1f} | {r['robot_mm']:.2f} |")
     e = np.array([r["err_mm"] for r in rows])
     ratio = np.array([r["ratio"] for r in rows])
     ratio_rot = np.array([r["ratio_rot"] for r in rows])
@@ -134,6 +156,10 @@ def main() -> None:
           f"'poses as reported' chosen in {sum(r['model'] == 'reported' for r in rows)} of "
           f"{len(rows)} cells; "
           f"whole bench {time.perf_counter() - t0:.0f} s")
+    crb = np.array([r["crb_mm"] for r in rows])
+    print(f"RMS error / RMS Cramer-Rao bound: {np.sqrt(np.mean(e ** 2) / np.mean(crb ** 2)):.2f}"
+          f" (per cell: median {np.median(e / crb):.2f}, max {np.max(e / crb):.2f}); verdict "
+          f"'needs attention' in {sum(r['attention'] for r in rows)} of {len(rows)} cells")
 
 
 if __name__ == "__main__":

@@ -19,13 +19,13 @@ Usage: python bench/real_datasets.py [--bootstrap N] [--out DIR] [--robot-model 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import tempfile
 from pathlib import Path
 
 import numpy as np
 import yaml
 
-from armcal.capture.store.calibration_file import save_calibration
 from armcal.capture.workflows.offline import SolveRequest, import_images, solve_session
 from armcal.capture.workflows.ui import SilentUI
 from armcal.core.errors import ArmcalError
@@ -87,8 +87,7 @@ def held_out_rms(problem, options_by_name: dict, folds: int = 5, seed: int = 0) 
 
 
 def report(label: str, session: Path, request: SolveRequest, out: Path) -> list[str]:
-    outcome = solve_session(session, request, SilentUI())
-    save_calibration(out, outcome.calibration)
+    outcome = solve_session(session, dataclasses.replace(request, out=out), SilentUI())
     cal = outcome.calibration
     he, unc = cal.hand_eye, cal.uncertainty
     name = he.setup.camera_transform
@@ -96,10 +95,17 @@ def report(label: str, session: Path, request: SolveRequest, out: Path) -> list[
     std = unc.transforms[name].translation_std_mm if unc is not None else [np.nan] * 3
     nominal = cal.nominal_square_size_mm
     problem = outcome.problem.problem
-    armcal_options = request.options(outcome.problem.intrinsics_source == "estimated")
-    held = held_out_rms(problem, {"armcal": armcal_options,
-                                  "armcal_reported": exact_pose_options(armcal_options),
+    free_options = request.options(outcome.problem.intrinsics_source == "estimated")
+    chosen_options = dataclasses.replace(outcome.fit.options, cost=free_options.cost)
+    held = held_out_rms(problem, {"armcal": chosen_options,
+                                  "armcal_free": free_options,
+                                  "armcal_reported": exact_pose_options(chosen_options),
                                   "plain": PLAIN_FIXED})
+    held_request = dataclasses.replace(request, fix_square_size=True, refine_intrinsics=False,
+                                       n_bootstrap=0, write=False)
+    held_cal = solve_session(session, held_request, SilentUI()).calibration
+    d = (he.T_mount_camera[:3, 3] - held_cal.hand_eye.T_mount_camera[:3, 3]) * 1000
+    sigmas = float(np.max(np.abs(d) / np.asarray(std)))
     chosen = cal.solver.robot_pose_model
     model = {"chosen": "pose corrections (not compared)"} if chosen is None else vars(chosen)
     robot = cal.robot_error
@@ -117,9 +123,14 @@ def report(label: str, session: Path, request: SolveRequest, out: Path) -> list[
              f"{cal.cross_validation.held_out_rms_px:.3f} px held out"
              if cal.cross_validation else "  (no cross-validation)",
              f"  held out (the same 5 folds of every frame): armcal with pose corrections "
-             f"{held['armcal']:.3f} px, armcal with the poses as reported "
-             f"{held['armcal_reported']:.3f} px, plain fixed-square BA {held['plain']:.3f} px",
-             f"  intrinsics: {cal.intrinsics_source}"]
+             f"{held['armcal']:.3f} px (every group free: {held['armcal_free']:.3f} px), "
+             f"armcal with the poses as reported {held['armcal_reported']:.3f} px, plain "
+             f"fixed-square BA {held['plain']:.3f} px",
+             f"  intrinsics: {cal.intrinsics_source}",
+             f"  default vs priors held (square fixed, intrinsics held): camera "
+             f"{np.linalg.norm(d):.2f} mm apart, {sigmas:.2f} sigma on the worst axis"]
+    lines += [f"  {d.quantity}: {d.decision} ({d.reason})" for d in cal.prior_decisions]
+    lines.append(f"  verdict: {cal.verdict.status}" if cal.verdict else "  (no verdict)")
     lines += [f"  warning: {w}" for w in cal.warnings]
     lines += [f"  rejected: {n.frame}: {n.reason}" for n in cal.frames.rejected]
     return lines

@@ -207,6 +207,7 @@ def _camera_shift(a: Fit, b: Fit) -> tuple[float, float]:
 def _decision(g: _Group, judged, gain, held: bool, free: Fit, base: Fit) -> PriorDecision:
     pull, ratio = judged
     mm, deg = _camera_shift(free, base)
+    prior = "the prior's value" if g.prior_sd is not None else "the session's own estimate"
     if pull is not None and pull > PULL_SIGMAS:
         why = (f"the frames pull it {pull:.1f} prior sigmas from its prior (beyond "
                f"{PULL_SIGMAS:g}): held at the prior's value; refined, it would move the "
@@ -221,7 +222,8 @@ def _decision(g: _Group, judged, gain, held: bool, free: Fit, base: Fit) -> Prio
                "frames): refined")
     elif held:
         why = (f"refining it does not predict frames left out better ({gain[0]:+.3f} px, "
-               f"noise {gain[1]:.3f} px): held at the prior's value")
+               f"noise {gain[1]:.3f} px): held at {prior}; refined, it would move the camera "
+               f"{mm:.1f} mm / {deg:.2f} deg (in the error bars)")
     else:
         why = (f"the frames determine it (posterior sd {ratio:.2f} of the prior's) and "
                f"refining it predicts frames left out better ({gain[0]:+.3f} px, noise "
