@@ -13,7 +13,7 @@ own layer and of the layers below it, never above:
 - concrete drivers (the UR and V4L2 adapters, the simulated cell's factory) are chosen only by
   the CLI's composition root, ``armcal.capture.cli.devices``;
 - ``armcal.capture.cli`` imports nothing of ``armcal.capture.store``: a command parses, calls a
-  workflow, prints (the modules in ``CLI_STORE_ALLOWED`` are the ones not there yet);
+  workflow, prints (``CLI_STORE_ALLOWED``: the composition root alone);
 - ``armcal.capture.report`` only renders: of the workflows it imports only the data they gather
   for it (``armcal.capture.workflows.report_data``).
 """
@@ -35,9 +35,9 @@ HARDWARE_HOMES = ("armcal.drivers.ur", "armcal.drivers.v4l2")
 CONCRETE_DRIVERS = ("armcal.drivers.ur.arm", "armcal.drivers.v4l2.camera",
                     "armcal.drivers.sim.cell")
 COMPOSITION_ROOT = "armcal.capture.cli.devices"
-#: CLI modules that still import the store (each to lose its entry when it no longer does).
-CLI_STORE_ALLOWED = ("armcal.capture.cli.solve", "armcal.capture.cli.summary",
-                     "armcal.capture.cli.devices")
+#: CLI modules that import the store: the composition root, which builds drivers from the cell
+#: config's (store) types.
+CLI_STORE_ALLOWED = ("armcal.capture.cli.devices",)
 #: What the report may import of the workflows: the data gathered for it.
 REPORT_WORKFLOWS = ("armcal.capture.workflows.report_data",)
 
