@@ -14,6 +14,7 @@ from armcal.solver.camera_model import Intrinsics, project_points
 from armcal.solver.detection.cascade import detect_board
 from armcal.solver.detection.types import Detection
 from armcal.solver.intrinsics import (
+    calibrate_until_converged,
     coverage_of,
     estimate_intrinsics,
     intrinsics_from_dict,
@@ -115,6 +116,127 @@ def test_coverage_grid():
     xs, ys = np.meshgrid(np.arange(5, 100, 10.0), np.arange(5, 50, 10.0))
     half = np.column_stack([xs.ravel(), ys.ravel()])
     assert coverage_of([half], (100, 100)) == pytest.approx(0.5)
+
+
+# --- convergence (issue 22: the method's example stopped at a 100-iteration cap) --------------
+
+#: A wide-angle 1024x768 camera like the method's example (ZacharyTaylor/Camera-to-Arm-
+#: Calibration, "Example Data": fx 581, k1 -0.32 when converged).
+WIDE_K = np.array([[580.0, 0.0, 507.0], [0.0, 584.0, 413.0], [0.0, 0.0, 1.0]])
+WIDE_DIST = np.array([-0.32, 0.082, 0.0004, 0.002, 0.0])
+WIDE_SIZE = (1024, 768)
+SMALL_BOARD = BoardSpec("checkerboard", (9, 6), 0.0136)
+
+
+def _far_small_boards(seed: int = 1, n: int = 10) -> list[Detection]:
+    """n views of the example's small board (9x6, 13.6 mm) 0.8-1.2 m from the wide camera
+    (about 50-90 px across, 17 % of the image covered), tilted up to 50 deg, anywhere in the
+    image, corners projected exactly plus 0.1 px noise. From OpenCV's start (no distortion,
+    principal point at the centre) a single 100-iteration ``calibrateCamera`` stops with fx
+    1057 px (seed 1; 3 of 8 seeds stop more than 20 % off)."""
+    import cv2
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(seed)
+    pts = SMALL_BOARD.corner_points()
+    dets = []
+    while len(dets) < n:
+        R = Rotation.from_euler("zxy", [rng.uniform(-180, 180), rng.uniform(-50, 50),
+                                        rng.uniform(-50, 50)], degrees=True).as_matrix()
+        ray = np.linalg.solve(WIDE_K, [rng.uniform(100, 924), rng.uniform(80, 690), 1.0])
+        t = ray * rng.uniform(0.8, 1.2) - R @ pts.mean(axis=0)
+        px = cv2.projectPoints(pts, cv2.Rodrigues(R)[0], t, WIDE_K, WIDE_DIST)[0].reshape(-1, 2)
+        if px.min() < 5 or px[:, 0].max() > WIDE_SIZE[0] - 5 or px[:, 1].max() > WIDE_SIZE[1] - 5:
+            continue
+        dets.append(Detection(True, px + rng.normal(0.0, 0.1, px.shape), np.arange(len(pts))))
+    return dets
+
+
+def test_a_far_start_is_iterated_to_the_minimum():
+    """The regression of the method's example, synthetic: one capped call stops half-way; the
+    estimate goes on until a Gauss-Newton step moves nothing, and lands on the truth."""
+    import cv2
+
+    dets = _far_small_boards()
+    pts = SMALL_BOARD.corner_points().astype(np.float32)
+    capped = cv2.calibrateCamera([pts] * len(dets),
+                                 [d.corners_px.astype(np.float32).reshape(-1, 1, 2) for d in dets],
+                                 WIDE_SIZE, None, None, flags=cv2.CALIB_FIX_K3,
+                                 criteria=(cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100,
+                                           1e-12))
+    assert capped[1][0, 0] > 1.3 * WIDE_K[0, 0]  # the scene does what it is for (1057 px)
+    est = estimate_intrinsics(dets, SMALL_BOARD, WIDE_SIZE)
+    intr = est.intrinsics
+    assert est.converged and est.iterations > 100  # measured: 3 rounds of 100
+    assert est.last_change_px < 0.1
+    assert not any("converge" in w for w in est.warnings)
+    got = np.r_[intr.K[0, 0], intr.K[1, 1], intr.K[0, 2], intr.K[1, 2], intr.dist[:2]]
+    truth = np.r_[WIDE_K[0, 0], WIDE_K[1, 1], WIDE_K[0, 2], WIDE_K[1, 2], WIDE_DIST[:2]]
+    for name, g, t in zip(("fx", "fy", "cx", "cy", "k1", "k2"), got, truth, strict=True):
+        assert abs(g - t) < 3 * intr.std[name], (name, g, t, intr.std[name])
+
+
+def test_not_converged_is_reported(monkeypatch):
+    """With the total cap at one round the same scene has not converged: the estimate says so,
+    in a field and in a warning naming the iterations and the step still pending."""
+    import armcal.solver.intrinsics as intrinsics
+
+    monkeypatch.setattr(intrinsics, "MAX_ITERATIONS", 100)
+    est = estimate_intrinsics(_far_small_boards(), SMALL_BOARD, WIDE_SIZE)
+    assert not est.converged and est.iterations == 100 and est.last_change_px > 1.0
+    [line] = [w for w in est.warnings if "converge" in w]
+    assert line.startswith("the fit did not converge: after 100 Levenberg-Marquardt iterations "
+                           "(1 round of 100) a Gauss-Newton step from the answer would still "
+                           "move ")
+    assert f"fx {est.intrinsics.K[0, 0]:.1f} px" in line
+
+
+def test_rounds_resume_and_stop_when_nothing_moves():
+    """The loop itself: rounds of 20 iterations reach the same minimum as rounds of 100 (each
+    resumes from the last), in more rounds; an allowance the scene needs more than fails."""
+    import cv2
+
+    dets = _far_small_boards()
+    obj = [SMALL_BOARD.corner_points().astype(np.float32)] * len(dets)
+    img = [d.corners_px.astype(np.float32).reshape(-1, 1, 2) for d in dets]
+    big = calibrate_until_converged(obj, img, WIDE_SIZE)
+    small = calibrate_until_converged(obj, img, WIDE_SIZE, round_iterations=20)
+    assert big.converged and small.converged and small.rounds > big.rounds >= 2
+    np.testing.assert_allclose(small.K, big.K, atol=1e-2)
+    np.testing.assert_allclose(small.dist, big.dist, atol=1e-5)
+    short = calibrate_until_converged(obj, img, WIDE_SIZE, round_iterations=20,
+                                      max_iterations=40)
+    assert not short.converged and short.rounds == 2 and short.iterations == 40
+    assert short.last_change_px > 1.0 and short.worst in ("fx", "fy", "cx", "cy", "k1", "k2",
+                                                           "p1", "p2")
+    # a converged answer stays put: resumed once more it moves by ~1e-6 px
+    again = cv2.calibrateCamera(obj, img, WIDE_SIZE, big.K.copy(), big.dist.copy(),
+                                flags=cv2.CALIB_FIX_K3 | cv2.CALIB_USE_INTRINSIC_GUESS,
+                                criteria=(cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100,
+                                          1e-12))
+    np.testing.assert_allclose(again[1], big.K, atol=1e-3)
+
+
+def test_std_and_residuals_are_opencvs(vga_estimate, vga_board):
+    """The std (Schur complement, no dense inverse) equal calibrateCameraExtended's, and so do
+    the RMS and the per-view errors, with k3 held and free."""
+    import cv2
+
+    _, detections, _ = vga_estimate
+    found = [d for d in detections if d.found]
+    obj = [vga_board.corner_points()[d.ids].astype(np.float32) for d in found]
+    img = [d.corners_px.astype(np.float32).reshape(-1, 1, 2) for d in found]
+    for fix_k3 in (True, False):
+        run = calibrate_until_converged(obj, img, (640, 480), fix_k3=fix_k3)
+        flags = (cv2.CALIB_FIX_K3 if fix_k3 else 0) | cv2.CALIB_USE_INTRINSIC_GUESS
+        rms, K, _, _, _, std, _, per_view = cv2.calibrateCameraExtended(
+            obj, img, (640, 480), run.K.copy(), run.dist.copy(), flags=flags,
+            criteria=(cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-12))
+        np.testing.assert_allclose(K, run.K, atol=1e-4)
+        np.testing.assert_allclose(run.std, std.reshape(-1)[:9], rtol=1e-3, atol=1e-12)
+        assert (run.std[8] == 0.0) == fix_k3
+        assert run.rms_px == pytest.approx(rms, rel=1e-6)
+        np.testing.assert_allclose(run.per_view_rms_px, per_view.reshape(-1), rtol=1e-5)
 
 
 def test_kuka_intrinsics_fit_the_real_corners(kuka_detections, kuka_board):
