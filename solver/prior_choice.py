@@ -12,9 +12,17 @@ keeps each group (the square size; the intrinsics) at its prior unless the frame
 - **not pulled**: the free value lies within :data:`PULL_SIGMAS` prior sigmas of the prior's
   (a larger pull is never used silently: the group is held, the free answer reported with the
   camera shift between the two, and the verdict says "needs attention");
-- **it predicts better**: freeing it lowers the held-out RMS of cross-validation (same folds,
-  paired over the frames both fits kept) by more than :data:`GAIN_SIGMAS` standard errors of the
-  paired difference (when cross-validation cannot run, the first two decide).
+- **moved**: the frames move it from the prior's value beyond their own noise: the move's
+  squared Mahalanobis length under the free fit's posterior covariance of the group exceeds the
+  99 % point of chi-square with as many degrees of freedom as judged parameters
+  (:data:`MOVED_CHI2_99`; an exact prior is not traded for the fit's noise, and judging the
+  largest of four moves alone against 2 sds would refine one exact group in six);
+- **not refuted by held-out frames**: freeing it does not raise the held-out RMS of
+  cross-validation (same folds, paired over the frames both fits kept) by more than
+  :data:`GAIN_SIGMAS` standard errors of the paired difference. A positive held-out gain is not
+  required: where the arm's error dominates prediction, a real focal or scale error is invisible
+  to it (measured on the realistic cells: requiring a gain held factory intrinsics that were
+  1.5 % off and tripled the median camera error), while the posterior sees it.
 
 The error bars of the answer contain the choice: for a held group the part of the free fit's
 covariance that the group carries (so the bars are a free fit's, centred on the held answer),
@@ -43,7 +51,10 @@ from armcal.solver.state_index import N_TRANSFORMS_AND_SCALE, StateIndex
 DETERMINED_RATIO = 0.5
 #: A free value this many prior sigmas from the prior's is a pull, never used silently.
 PULL_SIGMAS = 3.0
-#: Freeing a group must lower the held-out RMS by this many standard errors.
+#: 99 % points of chi-square by degrees of freedom: a group's move from the prior's value,
+#: squared in its posterior's metric, must exceed this to count as a move.
+MOVED_CHI2_99 = {1: 6.635, 2: 9.210, 3: 11.345, 4: 13.277}
+#: Freeing a group must not raise the held-out RMS by more than this many standard errors.
 GAIN_SIGMAS = 2.0
 #: The alternative at 1.4 sigma: weight of its shift's outer product in the error bars.
 ALTERNATIVE_WEIGHT = 0.5
@@ -116,9 +127,12 @@ def _groups(fit: Fit) -> list[_Group]:
                           np.array([priors.square_size_sigma_m]), {"fix_square_size": True}))
     if fit.intrinsics_refined:
         mean = sd = None
-        if priors is not None and priors.intrinsics is not None:
-            K = priors.intrinsics.K
+        start = priors.intrinsics if priors is not None and priors.intrinsics is not None \
+            else fit.intrinsics_given
+        if start is not None:  # the given intrinsics, or the session's own estimate
+            K = start.K
             mean = np.array([K[0, 0], K[1, 1], K[0, 2], K[1, 2]])
+        if priors is not None and priors.intrinsics is not None:
             sd = np.asarray(priors.intrinsics_sigma, float)[:N_JUDGED_INTRINSICS]
         start = ix.intrinsics.start
         out.append(_Group("intrinsics", np.arange(start, start + N_JUDGED_INTRINSICS),
@@ -138,9 +152,10 @@ def hold_or_refine(problem: CalibrationProblem, free: Fit, folds: int, seed: int
     if not groups:
         return PriorChoice(free, (), free)
     judged = [_judge(free, g) for g in groups]
-    held = {g.name for g, (pull, ratio) in zip(groups, judged, strict=True)
+    held = {g.name for g, (pull, ratio, moved) in zip(groups, judged, strict=True)
             if (pull is not None and pull > PULL_SIGMAS)
-            or (ratio is not None and ratio >= DETERMINED_RATIO)}
+            or (ratio is not None and ratio >= DETERMINED_RATIO)
+            or (moved is not None and moved <= 1.0)}
     candidates = [g for g in groups if g.name not in held]
     options = free.options
     for g in groups:
@@ -148,7 +163,7 @@ def hold_or_refine(problem: CalibrationProblem, free: Fit, folds: int, seed: int
             options = dataclasses.replace(options, **g.hold)
     base = free if not held else solve(problem, options, guess=free.initial_guess)
     gains = {}
-    for g in candidates:  # freed only where it predicts better than with the group held
+    for g in candidates:  # held where held-out frames refute freeing it
         held_opt = dataclasses.replace(options, **g.hold)
         try:
             other = solve(problem, held_opt, guess=free.initial_guess)
@@ -159,7 +174,7 @@ def hold_or_refine(problem: CalibrationProblem, free: Fit, folds: int, seed: int
         except ArmcalError:
             gains[g.name] = None
         gain = gains[g.name]  # not measurable (too few frames): the frames' word stands
-        if gain is not None and gain[0] <= GAIN_SIGMAS * gain[1]:
+        if gain is not None and gain[0] < -GAIN_SIGMAS * gain[1]:
             held.add(g.name)
             options, base = held_opt, other
     decisions = tuple(_decision(g, j, gains.get(g.name), g.name in held, free, base)
@@ -168,14 +183,21 @@ def hold_or_refine(problem: CalibrationProblem, free: Fit, folds: int, seed: int
     return PriorChoice(dataclasses.replace(base, choice_covariance=spread), decisions, free)
 
 
-def _judge(fit: Fit, g: _Group) -> tuple[float | None, float | None]:
-    """(largest pull in prior sigmas, largest posterior sd / prior sd) of group ``g``."""
-    if g.prior_sd is None or fit.covariance is None:
-        return None, None
+def _judge(fit: Fit, g: _Group) -> tuple[float | None, float | None, float | None]:
+    """(largest pull in prior sigmas, largest posterior sd / prior sd, the move from the
+    prior's value as a share of its 99 % chi-square point: > 1 is a move) of group ``g``
+    (None: not measurable)."""
+    if fit.covariance is None or g.prior_mean is None:
+        return None, None, None
     value = fit.parameters[g.judged]
-    post = np.sqrt(np.maximum(np.diag(fit.covariance)[g.judged], 0.0))
+    C = fit.covariance[np.ix_(g.judged, g.judged)]
+    post = np.sqrt(np.maximum(np.diag(C), 1e-300))
+    delta = value - g.prior_mean
+    moved = float(delta @ np.linalg.pinv(C) @ delta) / MOVED_CHI2_99[len(g.judged)]
+    if g.prior_sd is None:
+        return None, None, moved
     return (float(np.max(np.abs(value - g.prior_mean) / g.prior_sd)),
-            float(np.max(post / g.prior_sd)))
+            float(np.max(post / g.prior_sd)), moved)
 
 
 def _held_out_gain(problem, held: Fit, free: Fit, folds: int, seed: int
@@ -205,7 +227,7 @@ def _camera_shift(a: Fit, b: Fit) -> tuple[float, float]:
 
 
 def _decision(g: _Group, judged, gain, held: bool, free: Fit, base: Fit) -> PriorDecision:
-    pull, ratio = judged
+    pull, ratio, moved = judged
     mm, deg = _camera_shift(free, base)
     prior = "the prior's value" if g.prior_sd is not None else "the session's own estimate"
     if pull is not None and pull > PULL_SIGMAS:
@@ -215,21 +237,21 @@ def _decision(g: _Group, judged, gain, held: bool, free: Fit, base: Fit) -> Prio
     elif ratio is not None and ratio >= DETERMINED_RATIO:
         why = (f"the frames do not determine it (posterior sd {ratio:.2f} of the prior's): "
                "held at the prior's value, the prior's spread in the error bars")
-    elif gain is None:
+    elif moved is not None and moved <= 1.0:
+        why = (f"the frames do not move it beyond their own noise ({moved:.2f} of the move "
+               "that would be significant at 1 %): "
+               f"held at {prior}; refined, it would move the camera {mm:.2f} mm / {deg:.3f} deg "
+               "(in the error bars)")
+    elif held:
+        why = (f"refining it predicts frames left out worse ({gain[0]:+.3f} px, noise "
+               f"{gain[1]:.3f} px): held at {prior}")
+    else:
+        measured = "not measured" if gain is None else \
+            f"{gain[0]:+.3f} px, noise {gain[1]:.3f} px"
         why = ("the frames determine it" + (f" (posterior sd {ratio:.2f} of the prior's)"
                                             if ratio is not None else "")
-               + "; its held-out gain was not measured (cross-validation off or too few "
-               "frames): refined")
-    elif held:
-        why = (f"refining it does not predict frames left out better ({gain[0]:+.3f} px, "
-               f"noise {gain[1]:.3f} px): held at {prior}; refined, it would move the camera "
-               f"{mm:.1f} mm / {deg:.2f} deg (in the error bars)")
-    else:
-        why = (f"the frames determine it (posterior sd {ratio:.2f} of the prior's) and "
-               f"refining it predicts frames left out better ({gain[0]:+.3f} px, noise "
-               f"{gain[1]:.3f} px)" if ratio is not None else
-               f"refining it predicts frames left out better ({gain[0]:+.3f} px, noise "
-               f"{gain[1]:.3f} px)")
+               + f" and move it {moved:.1f} times beyond their noise (1 % level); held-out gain "
+               f"{measured}: refined")
     return PriorDecision(g.name, "held" if held else "refined", why, pull, ratio,
                          None if gain is None else gain[0], None if gain is None else gain[1],
                          mm, deg)
@@ -268,8 +290,7 @@ def _choice_covariance(free: Fit, base: Fit, groups, held: set, decisions) -> np
         M[3:6, 3:6] = left_jacobian(p[3:6])
         M[9:12, 9:12] = left_jacobian(p[9:12])
         out += M @ carried @ M.T
-    plausible = any(d.decision == "held" and not d.pulled and d.held_out_gain_px is not None
-                    for d in decisions)
+    plausible = any(d.decision == "held" and not d.pulled for d in decisions)
     if plausible and free is not base:
         s = _shift_axes(free, base)
         out += ALTERNATIVE_WEIGHT * np.outer(s, s)
