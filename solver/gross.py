@@ -48,6 +48,13 @@ preset; docs/method.md, "Robot error"). A fit is gross when any of these holds:
   (0.19 deg); the mistakes 95-502 px on KUKA, 113-419 px on ABB (4.8-27 deg). This is the
   backstop for fits that take the poses as exact (their corrections are zero).
 
+Alternatives are tried when the fit is gross, and also when its RMS with the poses as reported
+exceeds ``SUSPECT_VIEW_DEG`` (0.5 deg; correct data at most 0.19): a fit that takes the poses as
+exact (``plain`` or ``trimmed`` cost) has no corrections to judge, and its view angle alone does
+not separate a mistake from a poor arm (the mistakes on KUKA solved plain: 32-33 px at fx 1056,
+1.7 deg). An alternative that fits is evidence enough on its own; a suspect fit that is not
+gross and that no alternative explains passes.
+
 An alternative *fits* (:attr:`Diagnosis.fitting`) when its RMS with its poses as reported is at
 most ``1 / FIT_RATIO`` of the problem's as given, both by the same plain least-squares solve
 (robot poses exact, the intrinsics as given, the square under its prior). Measured: the right
@@ -64,6 +71,7 @@ methods, scored on every frame: 0.05-0.2 s) ranks them; the problem as given and
 from __future__ import annotations
 
 import dataclasses
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -88,6 +96,9 @@ GROSS_FIT_SIGMAS = 20.0
 GROSS_FIT_FLOOR_PX = 2.0
 #: RMS with the poses as reported, as a view angle atan(rms / fx), beyond which no arm explains it.
 GROSS_VIEW_DEG = 3.0
+#: A fit whose RMS with the poses as reported exceeds this view angle (deg), gross or not, has
+#: its alternatives tried (a fit that takes the poses as exact has no corrections to judge).
+SUSPECT_VIEW_DEG = 0.5
 #: An alternative fits when its RMS is at most 1 / FIT_RATIO of the problem's as given.
 FIT_RATIO = 5.0
 #: Alternatives refined after the closed-form ranking, and the refinement's evaluation cap.
@@ -103,6 +114,8 @@ class Grossness:
 
     Attributes:
         gross: some limit is exceeded; reasons: one phrase per exceeded limit.
+        suspect: gross, or the view angle beyond ``SUSPECT_VIEW_DEG``: worth trying the
+            alternatives.
         rms_px: in-sample RMS (px); rms_reported_poses_px: with the poses as reported (px).
         view_deg: ``rms_reported_poses_px`` as a view angle, ``atan(rms / fx)`` (deg).
         corner_sigma_px: the corner noise the fit weighted with (px per coordinate).
@@ -116,6 +129,7 @@ class Grossness:
 
     gross: bool
     reasons: tuple[str, ...]
+    suspect: bool
     rms_px: float
     rms_reported_poses_px: float
     view_deg: float
@@ -166,7 +180,8 @@ def assess(fit: Fit) -> Grossness:
     if view > GROSS_VIEW_DEG:
         reasons.append(f"{reported:.1f} px RMS with the poses as reported, {view:.1f} deg of "
                        f"view (limit {GROSS_VIEW_DEG:g})")
-    return Grossness(bool(reasons), tuple(reasons), rms, reported, view, sigma, corrected,
+    return Grossness(bool(reasons), tuple(reasons), bool(reasons) or view > SUSPECT_VIEW_DEG,
+                     rms, reported, view, sigma, corrected,
                      float(np.median(ang)), float(ang.max()), float(np.median(mm)),
                      float(mm.max()), rot_limit, mm_limit, fit_limit, GROSS_VIEW_DEG,
                      preset.name, preset_deg, preset_mm)
@@ -258,7 +273,7 @@ class Diagnosis:
 
     Attributes:
         grossness: :func:`assess` of the fit.
-        as_given: the problem as given, scored like the alternatives (None when not gross:
+        as_given: the problem as given, scored like the alternatives (None when not suspect:
             nothing was tried).
         alternatives: every reading of :data:`READINGS`, best first (by refined RMS, then by
             start RMS).
@@ -323,12 +338,17 @@ def try_alternatives(problem: CalibrationProblem
 
 
 def diagnose(problem: CalibrationProblem, fit: Fit) -> Diagnosis:
-    """:func:`assess` ``fit``; when it is gross, score the alternatives of ``problem`` (the
-    problem ``fit`` solved). Pure (solves copies; ``problem`` and ``fit`` are unchanged)."""
+    """:func:`assess` ``fit``; when it is suspect (gross, or beyond ``SUSPECT_VIEW_DEG``),
+    score the alternatives of ``problem`` (the problem ``fit`` solved). Pure (solves copies;
+    ``problem`` and ``fit`` are unchanged)."""
     g = assess(fit)
-    if not g.gross:
+    if not g.suspect:
         return Diagnosis(g)
-    given, alternatives = try_alternatives(problem)
+    with warnings.catch_warnings():
+        # a wrong reading's closed forms may be degenerate (NaN rotations): initial_guess
+        # scores those as failed, numpy's and scipy's warnings about them say nothing more
+        warnings.simplefilter("ignore", RuntimeWarning)
+        given, alternatives = try_alternatives(problem)
     return Diagnosis(g, given, alternatives)
 
 

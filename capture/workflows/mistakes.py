@@ -1,12 +1,13 @@
 """After the solve, before a calibration is written: is the fit gross, and which mistake made it?
 
 :func:`check_gross` runs :func:`armcal.solver.gross.diagnose` on the solve's fit (the thresholds
-and the numbers behind them are in that module's docstring). A fit that is not gross passes. A
-gross one never does: when one of the common input mistakes (the other setup, inverted poses,
-the other quaternion order, or a quaternion order with one of the first two) fits, it raises
-:class:`InputError` (exit 2) naming the mistake and the import that fixes it; when none fits,
-:class:`InputError` with the evidence (the RMS with the poses as reported, the pose corrections
-against the arm's class) and what to check. Tens of px RMS is never a calibration.
+and the numbers behind them are in that module's docstring). When one of the common input
+mistakes (the other setup, inverted poses, the other quaternion order, or a quaternion order
+with one of the first two) fits the frames far better than the input as given, it raises
+:class:`InputError` (exit 2) naming the mistake and the import that fixes it. Otherwise a gross
+fit raises :class:`InputError` with the evidence (the RMS with the poses as reported, the pose
+corrections against the arm's class) and what to check, and a fit that is not gross passes.
+Tens of px RMS is never a calibration.
 """
 
 from __future__ import annotations
@@ -82,17 +83,18 @@ def gross_message(diagnosis: Diagnosis, where: str) -> str:
 
 def check_gross(problem: CalibrationProblem, fit: Fit, where: str = "session",
                 setup_name: str | None = None) -> Diagnosis:
-    """Raise :class:`InputError` when ``fit`` (the solve of ``problem``) is gross: naming the
-    mistake when another reading of the input fits (:func:`mistake_message`), else with the
-    evidence (:func:`gross_message`). Returns the diagnosis of a fit that is not gross.
+    """Raise :class:`InputError` naming the mistake when another reading of the input fits
+    (:func:`mistake_message`; tried when the fit is gross or suspect), else when ``fit`` (the
+    solve of ``problem``) is gross, with the evidence (:func:`gross_message`). Returns the
+    diagnosis otherwise.
 
     ``where`` starts the message (the session folder); ``setup_name`` is the setup the session
     says (default: the problem's)."""
     diagnosis = diagnose(problem, fit)
-    if not diagnosis.grossness.gross:
-        return diagnosis
-    setup = Setup.parse(setup_name) if setup_name is not None else problem.setup
     alt = diagnosis.fitting
     if alt is not None:
+        setup = Setup.parse(setup_name) if setup_name is not None else problem.setup
         raise InputError(mistake_message(alt, diagnosis.given_rms_px, setup, where))
-    raise InputError(gross_message(diagnosis, where))
+    if diagnosis.grossness.gross:
+        raise InputError(gross_message(diagnosis, where))
+    return diagnosis
