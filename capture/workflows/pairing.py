@@ -8,38 +8,92 @@ frames gives a check that needs no solution: ``|angle(tool i, j) - angle(board i
 hundredths of a degree for correct pairs, tens of degrees for an image paired with another
 frame's pose.
 
-:func:`check_pairing` scores each frame by the median of its pair disagreements. When most
-frames disagree (poses shuffled, or shifted by a row against the images) it raises
-:class:`InputError` naming the frames, and says so when the poses fit the images shifted by one;
-when a few disagree (one pose replaced) it warns, naming them, and leaves them to the solve's
-outlier rejection. It never calls a well-detected frame unusable.
+:func:`check_pairing` scores each frame by the median of its pair disagreements. When a few
+disagree (one pose replaced) it warns, naming them, and leaves them to the solve's outlier
+rejection. When most disagree (poses shuffled, or shifted by a row against the images) the board
+poses may instead be wrong: PnP depends on the intrinsics, and a focal length far off (an
+estimate stopped before it converged: fx 1058 px where 581 px is right, on the method's example)
+tilts every board pose. So before it refuses, the check asks the joint fit (:func:`joint_fit`: a
+plain least-squares solve of all frames with the poses as given, intrinsics refined, then held):
+when one fits within JOINT_FIT_FRACTION of the board's size in the image, the poses are not
+shuffled, and the check only warns. Otherwise it raises :class:`InputError` naming the frames,
+both checks' numbers, and the shift when the poses fit the images shifted by one. It never calls
+a well-detected frame unusable.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
 from armcal.capture.workflows.problem import SessionProblem
-from armcal.core.errors import InputError
+from armcal.core.errors import ArmcalError, InputError
 from armcal.solver.initial_guess import board_pose
+from armcal.solver.problem import CalibrationProblem
 
 #: Corners a frame needs for its board pose to be checked.
 MIN_CORNERS = 6
 #: A frame whose median disagreement (deg) exceeds this does not fit its pose.
 DISAGREE_DEG = 3.0
+#: The joint fit explains the frames when its RMS (px) is within this fraction of the board's
+#: median size in the image (the diagonal of its corners' bounding box), and at least
+#: JOINT_FIT_MIN_PX. Measured: correct poses 0.05-0.1 % of the size (synthetic, intrinsics
+#: refined from 30 % or 80 % off), 0.6 % on the method's example (0.84 px, from the
+#: unconverged fx 1058); shuffled or shifted poses 20-74 %, or a fit that diverges.
+JOINT_FIT_FRACTION = 0.05
+JOINT_FIT_MIN_PX = 3.0
+
+
+@dataclass(frozen=True)
+class JointFit:
+    """The joint fit's verdict on the pairing (:func:`joint_fit`).
+
+    Attributes:
+        fits: some fit explained every frame within ``limit_px``.
+        rms_px: the best fit's corner RMS with the poses as given, pixels (None: none solved).
+        limit_px: the RMS a fit must stay within, pixels.
+        board_px: the board's median size in the image (:func:`board_size_px`), pixels.
+        how: the best fit, ``"intrinsics refined"`` or ``"intrinsics held"`` ("" when none).
+        fx_px: the best fit's focal length, pixels (None: none solved).
+        failures: per fit that did not solve, what stopped it, in words.
+    """
+
+    fits: bool
+    rms_px: float | None
+    limit_px: float
+    board_px: float
+    how: str = ""
+    fx_px: float | None = None
+    failures: tuple[str, ...] = ()
+
+    def limit(self) -> str:
+        """The limit in words."""
+        return (f"{self.limit_px:.1f} px ({JOINT_FIT_FRACTION:.0%} of the board's "
+                f"{self.board_px:.0f} px in the image, at least {JOINT_FIT_MIN_PX:g} px)")
+
+    def evidence(self) -> str:
+        """One clause for a message: what the fits left."""
+        failed = "; ".join(self.failures)
+        if self.rms_px is None:
+            return f"no joint fit with the poses as given solved ({failed})"
+        text = (f"a joint fit with the poses as given leaves {self.rms_px:.1f} px RMS "
+                f"({self.how}")
+        return text + (f"; {failed})" if failed else ")")
 
 
 @dataclass(frozen=True)
 class PairingReport:
     """Per checked frame: its median disagreement (deg); the frames that disagree; the row
-    shift (+1: each image's pose is one row later, -1: earlier) that fits, if one does."""
+    shift (+1: each image's pose is one row later, -1: earlier) that fits, if one does; the
+    joint fit's verdict when most frames disagreed (None: not asked)."""
 
     scores_deg: dict
     disagreeing: tuple[str, ...]
     shift: int | None
+    joint: JointFit | None = None
 
 
 #: Rows of the pairwise angle matrix computed at once (bounds the (rows, n, 3, 3) products).
@@ -101,6 +155,45 @@ def pairing_report(sp: SessionProblem) -> PairingReport | None:
     return PairingReport(scores, bad, shift)
 
 
+def board_size_px(problem: CalibrationProblem) -> float:
+    """Median over frames of the diagonal of the detected corners' bounding box, pixels."""
+    sizes = [float(np.linalg.norm(np.ptp(np.asarray(o.corners_px, float), axis=0)))
+             for o in problem.observations if len(o.corner_ids)]
+    return float(np.median(sizes)) if sizes else 0.0
+
+
+def joint_fit(problem: CalibrationProblem) -> JointFit:
+    """Do the frames fit one calibration with their poses as given? A plain least-squares
+    solve (poses exact, nothing rejected) with the intrinsics refined freely, which no focal
+    length error stops; when that fails or does not fit, the same with them held. Shuffled
+    poses fit neither (measured 120-225 px RMS, or refined focal lengths driven negative)."""
+    from armcal.solver.problem import SolveOptions
+    from armcal.solver.refine import solve
+
+    size = board_size_px(problem)
+    limit = max(JOINT_FIT_MIN_PX, JOINT_FIT_FRACTION * size)
+    best: JointFit | None = None
+    failed: list[str] = []
+    for how, refine in (("intrinsics refined", True), ("intrinsics held", False)):
+        try:
+            with np.errstate(all="ignore"):  # a shuffled set's fit may diverge on the way
+                fit = solve(problem, SolveOptions(cost="plain", refine_intrinsics=refine))
+        except (ArmcalError, ValueError, np.linalg.LinAlgError, cv2.error) as exc:
+            reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            failed.append(f"{how}: did not solve: {reason}")
+            continue
+        rms = float(fit.residuals.rms_reported_poses_px)
+        found = JointFit(bool(np.isfinite(rms) and rms <= limit), rms, limit, size, how,
+                         float(fit.hand_eye.intrinsics.K[0, 0]))
+        if found.fits:
+            return found
+        if best is None or not rms >= best.rms_px:
+            best = found
+    if best is None:
+        return JointFit(False, None, limit, size, failures=tuple(failed))
+    return dataclasses.replace(best, failures=tuple(failed))
+
+
 def _names(frames, limit: int = 8) -> str:
     frames = list(frames)
     text = ", ".join(frames[:limit])
@@ -108,15 +201,30 @@ def _names(frames, limit: int = 8) -> str:
 
 
 def check_pairing(sp: SessionProblem, ui, where: str = "session") -> PairingReport | None:
-    """Raise InputError when most frames disagree with their robot poses; warn (through
-    ``ui``) about a few that do. Returns the report (None: too few frames to check)."""
+    """Raise InputError when most frames disagree with their robot poses and no joint fit of
+    the frames explains them (:func:`joint_fit`); warn (through ``ui``) when one does (then the
+    board poses, not the robot poses, are off), and about a few frames that disagree. Returns
+    the report (None: too few frames to check)."""
     report = pairing_report(sp)
     if report is None or not report.disagreeing:
         return report
     n = len(report.scores_deg)
     bad = report.disagreeing
     worst = max(report.scores_deg[f] for f in bad)
+    rotation = (f"{len(bad)} of {n} frames detect the board well but disagree with their robot "
+                f"poses (the rotation between frames differs from the robot's by up to "
+                f"{worst:.1f} deg; correct pairs agree within {DISAGREE_DEG:g} deg)")
     if len(bad) >= max(2, (n + 1) // 2):
+        joint = joint_fit(sp.problem)
+        report = dataclasses.replace(report, joint=joint)
+        if joint.fits:
+            ui.warn(f"pairing check: by the PnP board rotations {rotation}, yet one calibration "
+                    f"fits all frames with the poses as given ({joint.how}: "
+                    f"{joint.rms_px:.2f} px RMS, within {joint.limit()}; fx "
+                    f"{joint.fx_px:.1f} px): the poses are paired right and the board poses "
+                    f"are off, as PnP with the {sp.intrinsics_source} intrinsics (fx "
+                    f"{sp.problem.intrinsics.K[0, 0]:.1f} px) makes them: are they far off?")
+            return report
         if report.shift is not None:
             how = ("the poses fit the images shifted by one row: each image's pose is in the "
                    f"row {'after' if report.shift > 0 else 'before'} its own (a missing or "
@@ -124,10 +232,8 @@ def check_pairing(sp: SessionProblem, ui, where: str = "session") -> PairingRepo
         else:
             how = "the poses look shuffled against the images, or belong to other images"
         raise InputError(
-            f"{where}: {len(bad)} of {n} frames detect the board well but disagree with their "
-            f"robot poses (the rotation between frames differs from the robot's by up to "
-            f"{worst:.1f} deg; correct pairs agree within {DISAGREE_DEG:g} deg): {how}; frames "
-            f"{_names(bad)}")
+            f"{where}: {rotation}, and {joint.evidence()} where correct pairs fit within "
+            f"{joint.limit()}: {how}; frames {_names(bad)}")
     for fid in bad:
         ui.warn(f"frame {fid} detects the board well but disagrees with its robot pose (the "
                 f"rotation to the other frames differs from the robot's by "
