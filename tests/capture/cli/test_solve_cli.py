@@ -35,7 +35,10 @@ def test_solution_matches_the_truth(solved, sim_scene):
     assert np.degrees(rotation_angle_between(T, truth.hand_eye.T_mount_camera)) < 0.1
     # the nominal square is 2.5 % off; the solve must find the true one to 0.1 %
     assert data["square_size"] == pytest.approx(truth.square_size, rel=1e-3)
-    assert "refined jointly" in data["intrinsics_source"]
+    # the session's estimated intrinsics: the frames do not move them beyond their noise
+    intr = next(d for d in data["prior_decisions"] if d["quantity"] == "intrinsics")
+    assert intr["decision"] == "held" and "beyond their own noise" in intr["reason"]
+    assert "held fixed" in data["intrinsics_source"]
 
 
 def test_file_keeps_the_contract(solved):
@@ -98,8 +101,8 @@ def test_summary_names_the_square_size_and_error_bars(solved):
     assert "+- 1 std" in output and "(bootstrap)" in output
 
 
-def test_bad_pose_is_rejected_and_named_while_intrinsics_are_refined(rendered_session, tmp_path):
-    """A frame paired with a pose 20 mm off, intrinsics estimated and refined jointly (default):
+def test_bad_pose_is_rejected_and_named_and_moves_no_intrinsics(rendered_session, tmp_path):
+    """A frame paired with a pose 20 mm off, intrinsics estimated and freed jointly (default):
     the frame is rejected with the reason and the camera model is not dragged away by it."""
     import shutil
 
@@ -120,7 +123,9 @@ def test_bad_pose_is_rejected_and_named_while_intrinsics_are_refined(rendered_se
     assert [r["frame"] for r in data["frames"]["rejected"]] == ["f0015"]
     reason = data["frames"]["rejected"][0]["reason"]
     assert 19.0 < float(reason.split("reported tool pose is ")[1].split(" mm")[0]) < 21.0
-    assert "refined jointly" in data["intrinsics_source"]
+    # the bad frame moves no intrinsics: the estimated ones are not moved beyond their noise
+    intr = next(d for d in data["prior_decisions"] if d["quantity"] == "intrinsics")
+    assert intr["decision"] == "held", intr["reason"]
     assert data["residuals"]["rms_px"] < 0.1
 
 
@@ -165,3 +170,33 @@ def test_missing_session_is_one_line(tmp_path):
     result = runner.invoke(app, ["solve", str(tmp_path / "nope")])
     assert result.exit_code == 2
     assert result.output.strip().count("\n") == 0 and "session folder not found" in result.output
+
+
+def test_a_pulled_square_is_held_written_and_exits_3(rendered_session, tmp_path):
+    """The rendered board is 2.5 % larger than its nominal size; with a 0.2 % tolerance that is a
+    pull of about 12 prior sigmas: the file holds the nominal size, names the other answer and
+    the camera shift between them, the verdict needs attention, exit 3 (docs/design.md)."""
+    out = tmp_path / "cal.yaml"
+    result = runner.invoke(app, ["solve", str(rendered_session), "-o", str(out),
+                                 "--bootstrap", "0", "--square-tolerance", "0.002"])
+    assert result.exit_code == 3, result.output
+    assert "needs attention:" in result.output and str(out) in result.output
+    data = yaml.safe_load(out.read_text())
+    assert data["verdict"]["status"] == "needs attention"
+    square = next(d for d in data["prior_decisions"] if d["quantity"] == "square size")
+    assert square["decision"] == "held" and square["pull_sigmas"] > 3
+    assert square["camera_shift_mm"] > 1 and "refined, it would move the camera" in \
+        square["reason"]
+    assert data["square_size"] == pytest.approx(0.025) and data["square_size_fixed"] is True
+
+
+def test_the_default_solve_says_what_it_held_and_why(solved):
+    data = yaml.safe_load(solved[0].read_text())
+    assert data["verdict"] == {"status": "ok", "reasons": []}
+    quantities = {d["quantity"]: d for d in data["prior_decisions"]}
+    assert set(quantities) == {"square size", "intrinsics"}
+    for d in quantities.values():
+        assert d["decision"] in ("held", "refined") and d["reason"]
+        assert f"{d['quantity']}: {d['decision']} (" in solved[1]
+    # the rendered board is 2.5 % large and the frames pin it: refined
+    assert quantities["square size"]["decision"] == "refined"
