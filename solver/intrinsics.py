@@ -157,11 +157,12 @@ def estimate_intrinsics(detections: list[Detection], board: BoardSpec,
                         f"(>= {MIN_GOOD_TILT_SPREAD_DEG:.0f} deg recommended); focal length "
                         "is poorly determined")
     if not run.converged:
+        fx_too = f" and fx by {run.fx_change_px:.3g} px" if run.worst != "fx" else ""
         warnings.append(
             f"the fit did not converge: after {run.iterations} Levenberg-Marquardt iterations "
             f"({run.rounds} round{'s' if run.rounds != 1 else ''} of {ROUND_ITERATIONS}) a "
             f"Gauss-Newton step from the answer would still move {run.worst} by "
-            f"{run.last_change_px:.3g} px (converged: below {CONVERGED_PX:g} px or "
+            f"{run.last_change_px:.3g} px{fx_too} (converged: below {CONVERGED_PX:g} px or "
             f"{CONVERGED_STD:.0%} of its std); fx {K[0, 0]:.1f} px, RMS {rms:.3f} px are not a "
             "minimum: give intrinsics from a separate calibration with more views")
     poses = tuple(make_T(cv2.Rodrigues(np.asarray(r, dtype=float))[0], np.asarray(t).reshape(3))
@@ -185,6 +186,7 @@ class CalibrationRun:
         rounds: ``calibrateCamera`` rounds run; iterations: iterations allowed over them.
         last_change_px: the last check's largest step (pixels, as CONVERGED_PX); worst: the
             parameter it moves most.
+        fx_change_px: the last check's step of fx, pixels.
     """
 
     K: np.ndarray
@@ -199,6 +201,7 @@ class CalibrationRun:
     iterations: int
     last_change_px: float
     worst: str
+    fx_change_px: float = 0.0
 
 
 #: Intrinsic parameters in OpenCV's Jacobian order (after the view's rvec, tvec).
@@ -318,7 +321,8 @@ def calibrate_until_converged(object_points: list, image_points: list,
         if converged or (rounds + 1) * round_iterations > max_iterations:
             return CalibrationRun(K, dist, tuple(rvecs), tuple(tvecs), step.rms_px,
                                   step.per_view_rms_px, step.std, converged, rounds,
-                                  rounds * int(round_iterations), change, worst)
+                                  rounds * int(round_iterations), change, worst,
+                                  abs(float(step.delta[0])))
 
 
 # --- ROS camera_info mapping (docs/design.md, "Intrinsics file") ---------------------------
