@@ -19,6 +19,7 @@ from armcal.capture.store.yaml_io import save_intrinsics
 from armcal.capture.workflows.detection import detect_with_progress, load_session_checked
 from armcal.capture.workflows.frame_names import frame_names_from
 from armcal.capture.workflows.importing import import_images  # noqa: F401 (re-export)
+from armcal.capture.workflows.mistakes import check_gross
 from armcal.capture.workflows.pairing import check_pairing
 from armcal.capture.workflows.problem import (
     SessionProblem,
@@ -172,8 +173,10 @@ class SolveOutcome:
 
 def solve_session(session_dir: Path, request: SolveRequest | None = None,
                   ui: UI | None = None) -> SolveOutcome:
-    """Detect (cached), solve, analyse, bootstrap, cross-validate, and write the calibration
-    file (``request.target``; nothing when ``request.write`` is False).
+    """Detect (cached), solve, refuse a gross fit naming the mistake (exit 2: wrong setup,
+    inverted poses, quaternion order; :mod:`armcal.capture.workflows.mistakes`), hold or refine
+    the priors, choose the pose model, bootstrap, cross-validate, analyse, and write the
+    calibration file (``request.target``; nothing when ``request.write`` is False).
 
     BLAS runs on one thread throughout: every matrix here is small or tall and thin, and the
     OpenBLAS that OpenCV bundles, left multi-threaded, made the closed-form start 3.5x slower
@@ -210,6 +213,7 @@ def _solve_session(session_dir: Path, request: SolveRequest, ui: UI,
     options = request.options(sp.intrinsics_source == "estimated")
     with ui.progress("solving"):
         fit = solve(sp.problem, options)
+    check_gross(sp.problem, fit, str(session_dir), session.header.setup)
     folds, _ = cross_validation_folds(request.folds, len(fit.used_frames))
     with ui.progress("square size and intrinsics: held at their priors or refined"):
         priors = hold_or_refine(sp.problem, fit, folds, request.seed)

@@ -81,6 +81,13 @@ def build_problem(session: Session, detections: dict[str, Detection],
         estimate = estimate_intrinsics([detections[f.id] for f in found], session.header.board,
                                        image_size_of(session))
         intrinsics, source, warnings = estimate.intrinsics, "estimated", estimate.warnings
+        if not estimate.converged:  # a hand-eye solve from them would be a wrong answer
+            unconverged = next((w for w in warnings if "did not converge" in w),
+                               "the estimate did not converge")
+            raise DegenerateDataError(
+                f"{session.path}: intrinsics estimated from the frames: {unconverged}; give "
+                "the camera's intrinsics with the session (armcal import --intrinsics), or "
+                "add frames that tilt the board more")
     observations = tuple(
         Observation(f.id, f.T_base_tcp, detections[f.id].ids, detections[f.id].corners_px)
         for f in found)

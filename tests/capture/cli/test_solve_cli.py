@@ -200,3 +200,26 @@ def test_the_default_solve_says_what_it_held_and_why(solved):
         assert f"{d['quantity']}: {d['decision']} (" in solved[1]
     # the rendered board is 2.5 % large and the frames pin it: refined
     assert quantities["square size"]["decision"] == "refined"
+
+
+def test_intrinsics_that_did_not_converge_stop_the_solve(rendered_session, tmp_path, monkeypatch):
+    """A session-intrinsics estimate that did not converge is never solved from: exit 2 naming
+    it (its own warning) and the remedy; no file is written."""
+    import dataclasses
+
+    from armcal.capture.workflows import problem as problem_workflow
+
+    real = problem_workflow.estimate_intrinsics
+
+    def unconverged(*args, **kwargs):
+        est = real(*args, **kwargs)
+        return dataclasses.replace(est, converged=False, warnings=est.warnings + (
+            "the fit did not converge: after 3000 Levenberg-Marquardt iterations ...",))
+
+    monkeypatch.setattr(problem_workflow, "estimate_intrinsics", unconverged)
+    out = tmp_path / "cal.yaml"
+    result = runner.invoke(app, ["solve", str(rendered_session), "-o", str(out),
+                                 "--bootstrap", "0"])
+    assert result.exit_code == 2, result.output
+    assert "did not converge" in result.output and "--intrinsics" in result.output
+    assert not out.exists()
