@@ -212,3 +212,25 @@ def test_the_check_sees_imports():
 def test_modules_are_small(module):
     lines = MODULES[module].read_text(encoding="utf-8").count("\n")
     assert lines <= 400, f"{module}: {lines} lines (split it by responsibility)"
+
+
+def test_outer_layers_use_only_the_solvers_public_face():
+    """``drivers`` and ``capture`` import ``armcal.solver`` itself (its SURFACE names), never
+    its modules, but for the modules it gives whole (``armcal.solver.MODULES``)."""
+    from armcal import solver
+
+    whole = {f"armcal.solver.{m}" for m in solver.MODULES}
+    bad = [f"{module} -> {d}" for module in MODULES
+           if not module.startswith("armcal.solver") and not module.startswith("armcal.core")
+           for d in _imports_under(module, "armcal.solver")
+           if d != "armcal.solver" and d not in whole]
+    assert not bad, "imports past the solver's public face:\n" + "\n".join(bad)
+
+
+def test_the_solvers_public_face_resolves():
+    from armcal import solver
+
+    for name, module in solver.SURFACE.items():
+        assert module.startswith("armcal.solver."), name
+        assert getattr(solver, name) is getattr(__import__(module, fromlist=[name]), name)
+    assert sorted(solver.__all__) == sorted([*solver.SURFACE, *solver.MODULES])

@@ -20,16 +20,22 @@ import numpy as np
 from armcal.capture.guided.planner import PlannedPose
 from armcal.capture.store.records import FrameRecord
 from armcal.core.errors import ArmcalError
-from armcal.solver.board import BoardSpec
-from armcal.solver.camera_model import Intrinsics
-from armcal.solver.detection.types import Detection
-from armcal.solver.handeye import HandEye
-from armcal.solver.information import NoiseModel, frame_information, rank_candidates
-from armcal.solver.intrinsics import estimate_intrinsics
-from armcal.solver.priors import FACTORY_INTRINSICS_PRIOR
-from armcal.solver.problem import CalibrationProblem, Observation, SolveOptions
-from armcal.solver.refine import solve
-from armcal.solver.uncertainty import jacobian_uncertainty
+from armcal.solver import (
+    FACTORY_INTRINSICS_PRIOR,
+    BoardSpec,
+    CalibrationProblem,
+    Detection,
+    HandEye,
+    Intrinsics,
+    NoiseModel,
+    Observation,
+    SolveOptions,
+    estimate_intrinsics,
+    frame_information,
+    jacobian_uncertainty,
+    rank_candidates,
+    solve,
+)
 
 #: Stopping because the arm's own floor dominates needs this many frames: with fewer, poses near
 #: the start show little of the arm's error, its level (hence the sampling part of the std) is

@@ -45,7 +45,7 @@ from armcal.core.errors import (
 from armcal.core.transforms import rotation_angle_between, ur_pose_of
 from armcal.drivers.protocols import Arm, Camera
 from armcal.drivers.settings import SettleSettings
-from armcal.solver.detection.types import Detection
+from armcal.solver import Detection
 
 
 class CaptureUI(Protocol):

@@ -25,9 +25,7 @@ from armcal.core.config import parse
 from armcal.core.errors import DegenerateDataError, InputError
 from armcal.core.transforms import make_T, rotation_angle_between
 from armcal.drivers.settings import MotionLimits
-from armcal.solver.board import BoardSpec
-from armcal.solver.camera_model import Intrinsics, project_board
-from armcal.solver.handeye import HandEye
+from armcal.solver import BoardSpec, HandEye, Intrinsics, project_board
 
 
 @dataclass(frozen=True)

@@ -32,10 +32,7 @@ from armcal.capture.store.yaml_io import load_yaml, save_yaml
 from armcal.core.errors import DegenerateDataError
 from armcal.core.transforms import make_T
 from armcal.drivers.protocols import Arm, Camera
-from armcal.solver.board import BoardSpec
-from armcal.solver.camera_model import Intrinsics
-from armcal.solver.detection.cascade import detect_board
-from armcal.solver.detection.types import Detection, DetectorSettings
+from armcal.solver import BoardSpec, Detection, DetectorSettings, Intrinsics, detect_board
 
 PLAN_FILE = "plan.yaml"
 

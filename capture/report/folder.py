@@ -20,7 +20,7 @@ from armcal.capture.store.atomic import write_atomic, write_text_atomic
 from armcal.capture.store.session import encode_png
 from armcal.capture.workflows.report_data import FrameInfo, ReportData
 from armcal.core.frames import Setup
-from armcal.solver.camera_model import project_board
+from armcal.solver import project_board
 
 #: Frames drawn in the 3-D sketch of the camera, tool and board frames.
 N_SKETCHES = 3

@@ -9,7 +9,7 @@ import numpy as np
 
 from armcal.capture.store.atomic import write_atomic
 from armcal.capture.store.session import Session, encode_png
-from armcal.solver.detection.types import Detection
+from armcal.solver import Detection
 
 
 def draw_corners(image: np.ndarray, corners_px: np.ndarray, ids: np.ndarray,

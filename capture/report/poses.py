@@ -20,7 +20,7 @@ from armcal.capture.report.figures import (
     padded,
     text,
 )
-from armcal.solver.camera_model import Intrinsics
+from armcal.solver import Intrinsics
 
 CAMERA_COLOUR = (0, 0, 210)
 BOARD_COLOUR = (120, 160, 60)

@@ -42,24 +42,30 @@ from armcal.capture.store.yaml_io import load_yaml, save_yaml
 from armcal.core.errors import InputError
 from armcal.core.frames import Setup
 from armcal.core.schema import decode, encode, stored
-from armcal.solver.analysis import (
+from armcal.solver import (
     Analysis,
+    Convergence,
+    CrossValidation,
+    Fit,
+    FrameNote,
+    FrameUse,
+    HandEye,
+    Intrinsics,
+    ObservabilityReport,
+    PoseCorrection,
     PoseModelChoice,
+    PriorDecision,
+    Residuals,
     RobotErrorLevel,
+    SolveOptions,
     SquarePrior,
     StartShift,
+    Uncertainty,
     Verdict,
     intrinsics_change,
+    intrinsics_from_dict,
+    intrinsics_to_dict,
 )
-from armcal.solver.camera_model import Intrinsics
-from armcal.solver.cross_validation import CrossValidation
-from armcal.solver.fit import Convergence, Fit, FrameNote, FrameUse, PoseCorrection, Residuals
-from armcal.solver.handeye import HandEye
-from armcal.solver.intrinsics import intrinsics_from_dict, intrinsics_to_dict
-from armcal.solver.observability import ObservabilityReport
-from armcal.solver.prior_choice import PriorDecision
-from armcal.solver.problem import SolveOptions
-from armcal.solver.uncertainty import Uncertainty
 
 FILE_FORMAT = "armcal-calibration"
 FILE_VERSION = 1

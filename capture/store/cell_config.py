@@ -74,8 +74,7 @@ from armcal.drivers.settings import MotionLimits, SettleSettings, SetupName, Tcp
 from armcal.drivers.sim.settings import SimArmSettings, SimCameraSettings, SimCellTruth
 from armcal.drivers.ur.settings import URSettings
 from armcal.drivers.v4l2.settings import V4L2Settings
-from armcal.solver.board import BoardSpec, board_from_dict
-from armcal.solver.camera_model import Intrinsics
+from armcal.solver import BoardSpec, Intrinsics, board_from_dict
 
 __all__ = ["CellConfig", "RobotConfig", "CameraConfig", "RecoverySettings", "PlanConfig",
            "PlanPoseSettings", "ValidationConfig", "builtin_config_path", "load_cell_config",
@@ -224,7 +223,7 @@ def _intrinsics(value: Any, info: ValidationInfo) -> Any:
     if isinstance(value, str):
         return load_intrinsics(Path((info.context or {}).get("base_dir") or ".") / value)
     if isinstance(value, dict):
-        from armcal.solver.intrinsics import intrinsics_from_dict
+        from armcal.solver import intrinsics_from_dict
 
         return intrinsics_from_dict(value, where=f"{where_of(info)}: intrinsics")
     raise BadValue("null, a file path or a mapping")

@@ -38,9 +38,7 @@ from armcal.capture.store.verify import remember_written, resolve_inside
 from armcal.core.errors import InputError
 from armcal.core.frames import Setup
 from armcal.core.workers import init_quiet_worker
-from armcal.solver.board import BoardSpec
-from armcal.solver.camera_model import Intrinsics
-from armcal.solver.detection.board_probe import check_board_size
+from armcal.solver import BoardSpec, Intrinsics, check_board_size
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".pgm", ".ppm")
 

@@ -25,7 +25,7 @@ from armcal.capture.store.calibration_frames import cell_of_session
 from armcal.capture.store.images import dhash_distance, fingerprint
 from armcal.core.errors import InputError
 from armcal.core.transforms import T_from_ur_pose, ur_pose_of
-from armcal.solver.board import BoardSpec, board_from_dict
+from armcal.solver import BoardSpec, board_from_dict
 
 #: The same pose: within this much in every translation (m) and rotation-vector (rad) entry.
 SAME_POSE_M = 1e-5

@@ -48,8 +48,7 @@ from armcal.capture.store.yaml_io import (
 )
 from armcal.core.errors import InputError
 from armcal.core.frames import Setup
-from armcal.solver.board import BoardSpec, board_from_dict
-from armcal.solver.camera_model import Intrinsics
+from armcal.solver import BoardSpec, Intrinsics, board_from_dict
 
 FORMAT_NAME = "armcal-session"
 FORMAT_VERSION = 1

@@ -22,8 +22,7 @@ from armcal.capture.store.limits import (
     shorten,
 )
 from armcal.core.errors import InputError
-from armcal.solver.board import BoardSpec, board_from_dict
-from armcal.solver.camera_model import Intrinsics
+from armcal.solver import BoardSpec, Intrinsics, board_from_dict
 
 
 def load_yaml(path: Path, what: str = "file") -> object:
@@ -144,7 +143,7 @@ def load_board(path: Path) -> BoardSpec:
 
 def load_intrinsics(path: Path) -> Intrinsics:
     """Read an intrinsics file in the ROS camera_info layout (docs/design.md, "Intrinsics file")."""
-    from armcal.solver.intrinsics import intrinsics_from_dict
+    from armcal.solver import intrinsics_from_dict
 
     data = load_yaml(path, "intrinsics file")
     return intrinsics_from_dict(data, where=str(path))
@@ -152,7 +151,7 @@ def load_intrinsics(path: Path) -> Intrinsics:
 
 def save_intrinsics(path: Path, intrinsics: Intrinsics) -> None:
     """Write intrinsics in the ROS camera_info layout (docs/design.md), atomically."""
-    from armcal.solver.intrinsics import intrinsics_to_dict
+    from armcal.solver import intrinsics_to_dict
 
     save_yaml(path, intrinsics_to_dict(intrinsics))
 

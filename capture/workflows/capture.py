@@ -32,8 +32,7 @@ from armcal.capture.workflows.settings import guided_settings
 from armcal.capture.workflows.ui import UI
 from armcal.core.errors import ArmcalError, InputError
 from armcal.drivers.protocols import Arm, Camera
-from armcal.solver.detection.cascade import detect_board
-from armcal.solver.initial_guess import board_pose
+from armcal.solver import board_pose, detect_board
 
 ConfirmPlan = Callable[[Plan, str], bool]
 

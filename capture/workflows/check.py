@@ -27,7 +27,7 @@ from armcal.drivers.protocols import (
     Camera,
     InspectableArm,
 )
-from armcal.solver.detection.cascade import detect_board
+from armcal.solver import detect_board
 
 
 def ur_text(pose6: np.ndarray) -> str:

@@ -34,7 +34,7 @@ from armcal.capture.workflows.validate import (
 )
 from armcal.core.transforms import rotation_angle_between
 from armcal.drivers.protocols import Arm, Camera
-from armcal.solver.handeye import HandEye
+from armcal.solver import HandEye
 
 #: Fresh poses the demo validates on.
 VALIDATION_POSES = 6

@@ -25,10 +25,7 @@ from armcal.capture.store.session import Session, load_session
 from armcal.capture.workflows.ui import UI
 from armcal.core.errors import InputError
 from armcal.core.workers import default_workers, init_quiet_worker
-from armcal.solver.board import BoardSpec
-from armcal.solver.detection.board_probe import check_board_size
-from armcal.solver.detection.cascade import detect_board
-from armcal.solver.detection.types import Detection, DetectorSettings
+from armcal.solver import BoardSpec, Detection, DetectorSettings, check_board_size, detect_board
 
 Progress = Callable[[int, int], None]
 

@@ -23,7 +23,7 @@ def import_images(images_dir: Path, poses: Path, board_file: Path, out: Path, *,
     (``quaternion_order``: ``"xyzw"`` or ``"wxyz"`` for a quaternion text file without a
     header line; None: x y z qx qy qz qw)."""
     from armcal.capture.workflows.detection import cache_detections, detect_pixels
-    from armcal.solver.detection.types import DetectorSettings
+    from armcal.solver import DetectorSettings
 
     ui = ui or SilentUI()
     board = load_board(board_file)

@@ -16,9 +16,7 @@ import numpy as np
 
 from armcal.core.errors import InputError
 from armcal.core.frames import Setup
-from armcal.solver.fit import Fit
-from armcal.solver.gross import Alternative, Diagnosis, diagnose, setup_reading
-from armcal.solver.problem import CalibrationProblem
+from armcal.solver import Alternative, CalibrationProblem, Diagnosis, Fit, diagnose, setup_reading
 
 #: The import option and CSV header of each quaternion order.
 _QUATERNION_FIX = {

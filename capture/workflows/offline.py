@@ -31,12 +31,15 @@ from armcal.capture.workflows.problem import (
 from armcal.capture.workflows.ui import UI, SilentUI
 from armcal.core.errors import ArmcalError, InputError
 from armcal.core.workers import default_workers
-from armcal.solver.analysis import Analysis
-from armcal.solver.detection.types import DetectorSettings
-from armcal.solver.fit import Fit
-from armcal.solver.intrinsics import IntrinsicsEstimate, estimate_intrinsics
-from armcal.solver.priors import FACTORY_INTRINSICS_PRIOR
-from armcal.solver.problem import SolveOptions
+from armcal.solver import (
+    FACTORY_INTRINSICS_PRIOR,
+    Analysis,
+    DetectorSettings,
+    Fit,
+    IntrinsicsEstimate,
+    SolveOptions,
+    estimate_intrinsics,
+)
 
 
 @dataclass(frozen=True)
@@ -136,7 +139,7 @@ class SolveRequest:
         if self.pose_model not in POSE_MODELS:
             raise InputError(f"pose model '{self.pose_model}': expected one of "
                              f"{', '.join(POSE_MODELS)}")
-        from armcal.solver.uncertainty import BOOTSTRAP_METHODS
+        from armcal.solver import BOOTSTRAP_METHODS
 
         if self.bootstrap_method not in BOOTSTRAP_METHODS:
             raise InputError(f"bootstrap method '{self.bootstrap_method}': expected one of "
@@ -181,7 +184,7 @@ def solve_session(session_dir: Path, request: SolveRequest | None = None,
     BLAS runs on one thread throughout: every matrix here is small or tall and thin, and the
     OpenBLAS that OpenCV bundles, left multi-threaded, made the closed-form start 3.5x slower
     (its threads are woken for each small product; bench/bench_speed.py)."""
-    from armcal.solver.blas_threads import single_threaded
+    from armcal.solver import single_threaded
 
     request = request or SolveRequest()
     names = frame_names_from(request.frame_names or FrameNames(), request.frame_config,
@@ -197,10 +200,7 @@ def solve_session(session_dir: Path, request: SolveRequest | None = None,
 
 def _solve_session(session_dir: Path, request: SolveRequest, ui: UI,
                    names: FrameNames) -> SolveOutcome:
-    from armcal.solver.analysis import analyse
-    from armcal.solver.prior_choice import hold_or_refine
-    from armcal.solver.refine import solve
-    from armcal.solver.uncertainty import bootstrap, jacobian_uncertainty
+    from armcal.solver import analyse, bootstrap, hold_or_refine, jacobian_uncertainty, solve
 
     session = load_session_checked(session_dir, ui)
     if not session.frames:
@@ -254,7 +254,7 @@ def _pose_model_and_cross_validation(problem, fit: Fit, request: SolveRequest, u
     """(problem, fit, cross-validation, notes, pose-model choice): the robot pose model chosen
     by cross-validation when the request allows it (the fit and problem of the chosen model),
     else the solve as it is with its own cross-validation (and no choice)."""
-    from armcal.solver.model_choice import choose_pose_model
+    from armcal.solver import choose_pose_model
 
     compare = request.pose_model == "auto" and fit.cost != "plain"
     folds, note = cross_validation_folds(request.folds, len(fit.used_frames))

@@ -31,8 +31,7 @@ import numpy as np
 
 from armcal.capture.workflows.problem import SessionProblem
 from armcal.core.errors import ArmcalError, InputError
-from armcal.solver.initial_guess import board_pose
-from armcal.solver.problem import CalibrationProblem
+from armcal.solver import CalibrationProblem, board_pose
 
 #: Corners a frame needs for its board pose to be checked.
 MIN_CORNERS = 6
@@ -167,8 +166,7 @@ def joint_fit(problem: CalibrationProblem) -> JointFit:
     solve (poses exact, nothing rejected) with the intrinsics refined freely, which no focal
     length error stops; when that fails or does not fit, the same with them held. Shuffled
     poses fit neither (measured 120-225 px RMS, or refined focal lengths driven negative)."""
-    from armcal.solver.problem import SolveOptions
-    from armcal.solver.refine import solve
+    from armcal.solver import SolveOptions, solve
 
     size = board_size_px(problem)
     limit = max(JOINT_FIT_MIN_PX, JOINT_FIT_FRACTION * size)

@@ -16,10 +16,14 @@ import numpy as np
 from armcal.capture.store.provenance import solve_provenance
 from armcal.capture.store.session import Session
 from armcal.core.errors import ArmcalError, DegenerateDataError
-from armcal.solver.camera_model import Intrinsics
-from armcal.solver.detection.types import Detection
-from armcal.solver.intrinsics import estimate_intrinsics, intrinsics_to_dict
-from armcal.solver.problem import CalibrationProblem, Observation
+from armcal.solver import (
+    CalibrationProblem,
+    Detection,
+    Intrinsics,
+    Observation,
+    estimate_intrinsics,
+    intrinsics_to_dict,
+)
 
 
 @dataclass(frozen=True)
@@ -126,7 +130,7 @@ def run_cross_validation(problem: CalibrationProblem, result, requested: int, se
     """k-fold cross-validation as far as the session allows: (the solver's CrossValidation or
     None, notes for the calibration file's warnings). Too few frames reduce or skip it; folds
     that cannot be solved skip it with the reason; it never fails the solve."""
-    from armcal.solver.cross_validation import cross_validate
+    from armcal.solver import cross_validate
 
     folds, note = cross_validation_folds(requested, len(result.used_frames))
     notes = (note,) if note else ()

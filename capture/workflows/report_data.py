@@ -24,10 +24,14 @@ from armcal.capture.workflows.problem import content_hash
 from armcal.capture.workflows.validate import fresh_frames
 from armcal.core.errors import InputError
 from armcal.core.transforms import T_from_rotvec
-from armcal.solver.fit import PoseCorrection
-from armcal.solver.handeye import HandEye
-from armcal.solver.problem import Observation
-from armcal.solver.validation import DEFAULT_THRESHOLDS, ValidationReport, validate
+from armcal.solver import (
+    DEFAULT_THRESHOLDS,
+    HandEye,
+    Observation,
+    PoseCorrection,
+    ValidationReport,
+    validate,
+)
 
 
 @dataclass

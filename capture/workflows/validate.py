@@ -17,9 +17,8 @@ from armcal.capture.store.session import Session
 from armcal.capture.workflows.detection import detect_with_progress, load_session_checked
 from armcal.capture.workflows.ui import UI, SilentUI
 from armcal.core.errors import InputError
-from armcal.solver.problem import Observation
-from armcal.solver.validation import DEFAULT_THRESHOLDS, DriftReport, ValidationReport, drift
-from armcal.solver.validation import validate as validate_frames
+from armcal.solver import DEFAULT_THRESHOLDS, DriftReport, Observation, ValidationReport, drift
+from armcal.solver import validate as validate_frames
 
 
 def thresholds_from(cfg_validation: ValidationConfig | None, rms_mm: float | None = None,

@@ -28,8 +28,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from armcal.core.errors import InputError
-from armcal.solver.board import BoardSpec
-from armcal.solver.targets import code_bits, marker_turns
+from armcal.solver import BoardSpec, code_bits, marker_turns
 
 #: Grey levels of the printed board before exposure / lighting (not 0 and 255, so that noise and
 #: uneven light are not clipped on a correctly exposed frame).

@@ -43,8 +43,7 @@ from armcal.core.errors import DeviceError, LinkLostError
 from armcal.drivers.protocols import CameraReport, Frame
 from armcal.drivers.sim.render import RenderedView, render_board
 from armcal.drivers.sim.settings import SimCameraSettings
-from armcal.solver.board import BoardSpec
-from armcal.solver.camera_model import Intrinsics
+from armcal.solver import BoardSpec, Intrinsics
 
 #: Polling period while the device is dropped, wall seconds.
 POLL_S = 0.01

@@ -51,7 +51,7 @@ from armcal.drivers.settings import MotionLimits, SetupName, TcpPose
 from armcal.drivers.sim.arm import SimArm
 from armcal.drivers.sim.camera import SimCamera
 from armcal.drivers.sim.settings import SimArmSettings, SimCameraSettings, SimCellTruth
-from armcal.solver.board import BoardSpec, board_from_dict
+from armcal.solver import BoardSpec, board_from_dict
 
 __all__ = ["SimCellSettings", "SimCellTruth", "SimArmSettings", "SimCameraSettings",
            "build_sim_cell"]

@@ -42,8 +42,7 @@ import numpy as np
 from armcal.core.errors import InputError
 from armcal.core.transforms import invert_T
 from armcal.drivers.sim.board_texture import BoardTexture, board_planes
-from armcal.solver.board import BoardSpec
-from armcal.solver.camera_model import Intrinsics, project_points
+from armcal.solver import BoardSpec, Intrinsics, project_points
 
 #: A corner counts as visible when its true pixel is at least this far inside the image border.
 VISIBLE_MARGIN_PX = 3.0

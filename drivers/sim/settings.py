@@ -45,10 +45,7 @@ from armcal.core.frames import Setup
 from armcal.core.transforms import T_from_rotvec, check_rigid
 from armcal.drivers.arm_section import ArmSection, RobotValues
 from armcal.drivers.settings import MotionLimits, SetupName, TcpPose, tcp_pose_from_ur
-from armcal.solver.board import BoardSpec
-from armcal.solver.camera_model import Intrinsics
-from armcal.solver.handeye import HandEye
-from armcal.solver.intrinsics import intrinsics_from_dict
+from armcal.solver import BoardSpec, HandEye, Intrinsics, intrinsics_from_dict
 
 ARM_FAULTS = ("none", "protective_stop", "program_stopped", "emergency_stop", "unreachable")
 CAMERA_FAULTS = ("none", "unplugged", "dropped")
