@@ -140,6 +140,8 @@ def closed_form(setup: str, method: str, T_base_tcp: np.ndarray,
     R_x, t_x = cv2.calibrateHandEye(list(G[:, :3, :3]), list(G[:, :3, 3:4]), Rc, tc,
                                     method=HAND_EYE_METHODS[method])
     X = make_T(R_x, t_x.ravel())
+    if not np.all(np.isfinite(X)):  # a method that breaks down on these poses
+        raise ValueError(f"{method}: non-finite result")
     return X, _average_board_side(setup, X, T_base_tcp, T_cb)
 
 
