@@ -35,6 +35,7 @@ cell and < 2 in 90 % of them; armcal's median error at most half the better of t
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 
 import numpy as np
@@ -93,7 +94,12 @@ def run_cell(seed: int, cfg: SceneConfig, resamples: int) -> dict:
     sd_t = float(np.linalg.norm(axis.translation_std_mm))
     sd_r = float(np.linalg.norm(axis.rotation_std_deg))
     plain = solve(problem, PLAIN, guess=guess)
-    return {"seed": seed, "setup": cfg.setup, "frames": cfg.n_poses, "tilt": cfg.max_tilt_deg,
+    priors_held = solve(problem, dataclasses.replace(ARMCAL, fix_square_size=True,
+                                                     refine_intrinsics=False), guess=guess)
+    d = (res.hand_eye.T_mount_camera - priors_held.hand_eye.T_mount_camera)[:3, 3] * 1e3
+    held_sigma = float(np.max(np.abs(d) / np.asarray(axis.translation_std_mm)))
+    return {"held_sigma": held_sigma, "seed": seed, "setup": cfg.setup, "frames": cfg.n_poses,
+            "tilt": cfg.max_tilt_deg,
             "kin_mm": truth.kinematic_rms_mm, "focal_pct": cfg.focal_error * 100,
             "square_pct": (cfg.nominal_factor - 1) * 100, "err_mm": e_t, "err_deg": e_r,
             "sd_mm": sd_t, "sd_deg": sd_r, "ratio": e_t / sd_t, "ratio_rot": e_r / sd_r,
@@ -157,6 +163,10 @@ def main() -> None:
           f"{len(rows)} cells; "
           f"whole bench {time.perf_counter() - t0:.0f} s")
     crb = np.array([r["crb_mm"] for r in rows])
+    far = [r for r in rows if r["held_sigma"] > 3]
+    print(f"default vs the priors-held answer (square fixed, intrinsics held): at most "
+          f"{max(r['held_sigma'] for r in rows):.2f} sigma on an axis; beyond 3 sigma in "
+          f"{len(far)} cells, of which {sum(r['attention'] for r in far)} say 'needs attention'")
     print(f"RMS error / RMS Cramer-Rao bound: {np.sqrt(np.mean(e ** 2) / np.mean(crb ** 2)):.2f}"
           f" (per cell: median {np.median(e / crb):.2f}, max {np.max(e / crb):.2f}); verdict "
           f"'needs attention' in {sum(r['attention'] for r in rows)} of {len(rows)} cells")
