@@ -41,7 +41,7 @@ import time
 import numpy as np
 
 from armcal.core.transforms import rotation_angle_between
-from armcal.solver.analysis import analyse
+from armcal.solver.analysis import analyse, verdict_of
 from armcal.solver.cramer_rao import cramer_rao_bound
 from armcal.solver.initial_guess import initial_guess
 from armcal.solver.model_choice import choose_pose_model
@@ -112,6 +112,7 @@ def run_cell(seed: int, cfg: SceneConfig, resamples: int) -> dict:
             "held": "/".join(d.quantity.split()[0] for d in held.decisions
                              if d.decision == "held") or "-",
             "attention": any(d.pulled for d in held.decisions),
+            "says_so": bool(verdict_of(held.decisions).reasons or verdict_of(held.decisions).notes),
             "crb_mm": float(np.linalg.norm(cramer_rao_bound(problem, truth).camera
                                            .position_std_mm))}
 
@@ -166,7 +167,8 @@ def main() -> None:
     far = [r for r in rows if r["held_sigma"] > 3]
     print(f"default vs the priors-held answer (square fixed, intrinsics held): at most "
           f"{max(r['held_sigma'] for r in rows):.2f} sigma on an axis; beyond 3 sigma in "
-          f"{len(far)} cells, of which {sum(r['attention'] for r in far)} say 'needs attention'")
+          f"{len(far)} cells, of which {sum(r['says_so'] for r in far)} say so in the verdict "
+          f"({sum(r['attention'] for r in far)} 'needs attention')")
     print(f"RMS error / RMS Cramer-Rao bound: {np.sqrt(np.mean(e ** 2) / np.mean(crb ** 2)):.2f}"
           f" (per cell: median {np.median(e / crb):.2f}, max {np.max(e / crb):.2f}); verdict "
           f"'needs attention' in {sum(r['attention'] for r in rows)} of {len(rows)} cells")

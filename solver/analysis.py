@@ -99,19 +99,34 @@ class PoseModelChoice:
 class Verdict:
     """The calibration's verdict before validation (the calibration file's ``verdict``):
     ``status`` ``"ok"`` or ``"needs attention"`` (a parameter the frames pulled beyond
-    3 prior sigmas was held: the answer is the prior's, the other one is named), and why."""
+    3 prior sigmas was held: the answer is the prior's, the other one is named), and why;
+    ``notes``: what the verdict says without needing attention (a refinement that moved the
+    camera beyond 3 of its sigmas from the answer with its prior held)."""
 
     status: str = stored()
     reasons: tuple[str, ...] = stored(default=())
+    notes: tuple[str, ...] = stored(default=())
 
     @property
     def needs_attention(self) -> bool:
         return self.status != "ok"
 
 
+#: A refinement that moves the camera by more than this many of its sigmas is named.
+NAMED_SHIFT_SIGMAS = 3.0
+
+
 def verdict_of(decisions: tuple[PriorDecision, ...]) -> Verdict:
     reasons = tuple(f"{d.quantity}: {d.reason}" for d in decisions if d.pulled)
-    return Verdict("needs attention" if reasons else "ok", reasons)
+    notes = tuple(
+        f"{d.quantity} refined: the camera is {d.camera_shift_mm:.1f} mm "
+        f"({d.camera_shift_sigma:.1f} sigma) from the answer with it held at its prior; the "
+        "frames determine it, but check the " + ("board's printed scale (measure a square)"
+                                                if d.quantity == "square size" else
+                                                "camera's intrinsics file")
+        for d in decisions if d.decision == "refined" and d.camera_shift_sigma is not None
+        and d.camera_shift_sigma > NAMED_SHIFT_SIGMAS)
+    return Verdict("needs attention" if reasons else "ok", reasons, notes)
 
 
 @dataclass(frozen=True)

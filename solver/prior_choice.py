@@ -75,7 +75,10 @@ class PriorDecision:
         posterior_over_prior: largest posterior sd / prior sd in the free fit (None: no prior).
         held_out_gain_px: held-out RMS with the group held minus with it free (px; > 0: free
             predicts better), and its standard error; None when not compared.
-        camera_shift_mm, camera_shift_deg: the camera between the held and the free answer.
+        camera_shift_mm, camera_shift_deg: the camera between this answer and the one with
+            the group decided the other way (held for a refined group, refined for a held one);
+            camera_shift_sigma: the same on the worst axis, in the answer's 1-sigma (the
+            Jacobian's, choice spread included).
     """
 
     quantity: str = stored()
@@ -87,6 +90,7 @@ class PriorDecision:
     held_out_gain_noise_px: float | None = stored(decimals=4, default=None)
     camera_shift_mm: float = stored(decimals=3, default=0.0)
     camera_shift_deg: float = stored(decimals=4, default=0.0)
+    camera_shift_sigma: float | None = stored(decimals=3, default=None)
 
     @property
     def pulled(self) -> bool:
@@ -162,7 +166,7 @@ def hold_or_refine(problem: CalibrationProblem, free: Fit, folds: int, seed: int
         if g.name in held:
             options = dataclasses.replace(options, **g.hold)
     base = free if not held else solve(problem, options, guess=free.initial_guess)
-    gains = {}
+    gains, alternatives = {}, {}
     for g in candidates:  # held where held-out frames refute freeing it
         held_opt = dataclasses.replace(options, **g.hold)
         try:
@@ -177,10 +181,38 @@ def hold_or_refine(problem: CalibrationProblem, free: Fit, folds: int, seed: int
         if gain is not None and gain[0] < -GAIN_SIGMAS * gain[1]:
             held.add(g.name)
             options, base = held_opt, other
+        else:
+            alternatives[g.name] = other
     decisions = tuple(_decision(g, j, gains.get(g.name), g.name in held, free, base)
                       for g, j in zip(groups, judged, strict=True))
     spread = _choice_covariance(free, base, groups, held, decisions)
-    return PriorChoice(dataclasses.replace(base, choice_covariance=spread), decisions, free)
+    base = dataclasses.replace(base, choice_covariance=spread)
+    decisions = tuple(_with_shift(d, base, free if d.decision == "held"
+                                  else alternatives.get(d.quantity)) for d in decisions)
+    return PriorChoice(base, decisions, free)
+
+
+def _with_shift(d: PriorDecision, answer: Fit, other: Fit | None) -> PriorDecision:
+    """``d`` with the camera shift to ``other`` (the group decided the other way), in mm, deg
+    and the answer's 1-sigma on the worst axis."""
+    if other is None:
+        return d
+    mm, deg = _camera_shift(answer, other)
+    sd = _camera_sd_m(answer)
+    delta = answer.hand_eye.T_mount_camera[:3, 3] - other.hand_eye.T_mount_camera[:3, 3]
+    sigma = None if sd is None else float(np.max(np.abs(delta) / sd))
+    return dataclasses.replace(d, camera_shift_mm=mm, camera_shift_deg=deg,
+                               camera_shift_sigma=sigma)
+
+
+def _camera_sd_m(fit: Fit) -> np.ndarray | None:
+    """(3,) the camera position's 1-sigma (m) from the fit's covariance and choice spread."""
+    if fit.covariance is None:
+        return None
+    var = np.diag(fit.covariance)[StateIndex.camera_translation].copy()
+    if fit.choice_covariance is not None:
+        var += np.diag(fit.choice_covariance)[StateIndex.camera_translation]
+    return np.sqrt(np.maximum(var, 1e-300))
 
 
 def _judge(fit: Fit, g: _Group) -> tuple[float | None, float | None, float | None]:

@@ -102,3 +102,5 @@ def print_summary(cal) -> None:
     if cal.verdict is not None:
         say(f"verdict: {cal.verdict.status}" + (": " + "; ".join(cal.verdict.reasons)
                                                  if cal.verdict.reasons else ""))
+        for note in cal.verdict.notes:
+            say(f"  note: {note}")

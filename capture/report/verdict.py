@@ -66,6 +66,8 @@ def verdict_of(data) -> Verdict:
                         + "; ".join(rep.failures) + f" (RMS {rep.rms_mm:.3f} mm at the board)")
     if not cal.solver.converged:
         blockers.append(f"the optimiser did not converge: {cal.solver.message}")
+    if cal.verdict is not None and cal.verdict.needs_attention:
+        blockers += [f"the solve needs attention: {r}" for r in cal.verdict.reasons]
     if blockers:
         state, reasons = "NOT READY", blockers
     elif rep is None:
@@ -97,6 +99,8 @@ def _checks(data) -> list[str]:
                    f"{cv.in_sample_rms_px:.4f} px: frames left out are predicted worse than the "
                    "fit suggests")
     out += [f"calibration file: {w}" for w in cal.warnings]
+    if cal.verdict is not None:
+        out += [f"calibration verdict: {n}" for n in cal.verdict.notes]
     if cal.setup is Setup.EYE_IN_HAND and (cal.tcp_offset is None or
                                            cal.tcp_offset.ur_pose is None):
         why = cal.tcp_offset.source if cal.tcp_offset is not None else "not recorded"

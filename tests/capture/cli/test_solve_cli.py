@@ -192,7 +192,11 @@ def test_a_pulled_square_is_held_written_and_exits_3(rendered_session, tmp_path)
 
 def test_the_default_solve_says_what_it_held_and_why(solved):
     data = yaml.safe_load(solved[0].read_text())
-    assert data["verdict"] == {"status": "ok", "reasons": []}
+    assert data["verdict"]["status"] == "ok" and data["verdict"]["reasons"] == []
+    # the 2.5 % board moves the camera far beyond its sigma from the nominal-size answer: the
+    # verdict says so (a note: the frames determine it)
+    note = data["verdict"]["notes"][0]
+    assert note.startswith("square size refined: the camera is") and "printed scale" in note
     quantities = {d["quantity"]: d for d in data["prior_decisions"]}
     assert set(quantities) == {"square size", "intrinsics"}
     for d in quantities.values():

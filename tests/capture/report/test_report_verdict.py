@@ -77,6 +77,22 @@ def test_not_ready_when_validation_fails(solved, tmp_path):
     assert "validation FAILED on 6 fresh frames: rms_px" in m.group(0)
 
 
+def test_a_calibration_that_needs_attention_is_not_ready(solved, tmp_path):
+    """A square pulled beyond 3 prior sigmas (a 0.2 % tolerance against the 2.5 % large
+    rendered board): exit 3 from solve, and the report says NOT READY with the reason, even
+    with validation passing."""
+    copy = tmp_path / "pulled" / "session"
+    shutil.copytree(solved, copy)
+    shutil.copytree(solved.parent / "validation", copy.parent / "validation")
+    result = runner.invoke(app, ["solve", str(copy), "--bootstrap", "0", "--folds", "3",
+                                 "--fix-intrinsics", "--square-tolerance", "0.002"])
+    assert result.exit_code == 3, result.output
+    _, page = _report(copy, tmp_path, "pulled")
+    m = _banner(page)
+    assert m.group(1) == "notready" and ">NOT READY<" in m.group(0)
+    assert "the solve needs attention: square size:" in m.group(0)
+
+
 def test_not_validated_without_fresh_poses(solved, tmp_path):
     lonely = tmp_path / "alone" / "session"
     shutil.copytree(solved, lonely)
