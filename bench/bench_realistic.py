@@ -112,7 +112,8 @@ def run_cell(seed: int, cfg: SceneConfig, resamples: int) -> dict:
             "held": "/".join(d.quantity.split()[0] for d in held.decisions
                              if d.decision == "held") or "-",
             "attention": any(d.pulled for d in held.decisions),
-            "says_so": bool(verdict_of(held.decisions).reasons or verdict_of(held.decisions).notes),
+            "says_so": bool(verdict_of(held.decisions, held.priors_held_shift).reasons
+                            or verdict_of(held.decisions, held.priors_held_shift).notes),
             "crb_mm": float(np.linalg.norm(cramer_rao_bound(problem, truth).camera
                                            .position_std_mm))}
 
@@ -129,15 +130,18 @@ def main() -> None:
             for seed, cfg in cells(args.cells, args.seed, args.exact)]
     print("| cell | setup | frames | tilt deg | arm error mm | focal off | square off | held | "
           "pose model | armcal mm | 1-sigma mm | error / 1-sigma | rot error / 1-sigma | "
-          "CRB mm | corrections only mm | plain BA mm | PARK mm | arm level est. mm/axis |")
-    print("| --- " * 18 + "|")
+          "CRB mm | corrections only mm | plain BA mm | PARK mm | arm level est. mm/axis | "
+          "from priors held (sigma) |")
+    print("| --- " * 19 + "|")
     for r in rows:
         print(f"| {r['seed']} | {r['setup']} | {r['frames']} | {r['tilt']:.0f} | "
               f"{r['kin_mm']:.2f} | {r['focal_pct']:+.2f} % | {r['square_pct']:+.2f} % | "
               f"{r['held']}{' (!)' if r['attention'] else ''} | {r['model']} | "
               f"{r['err_mm']:.2f} | {r['sd_mm']:.2f} | {r['ratio']:.2f} | "
               f"{r['ratio_rot']:.2f} | {r['crb_mm']:.2f} | {r['corr_mm']:.2f} | "
-              f"{r['plain_mm']:.2f} | {r['park_mm']:.1f} | {r['robot_mm']:.2f} |")
+              f"{r['plain_mm']:.2f} | {r['park_mm']:.1f} | {r['robot_mm']:.2f} | "
+              f"{r['held_sigma']:.1f}{'' if r['says_so'] or r['held_sigma'] <= 3 else ' (unsaid)'}"
+              " |")
     e = np.array([r["err_mm"] for r in rows])
     ratio = np.array([r["ratio"] for r in rows])
     ratio_rot = np.array([r["ratio_rot"] for r in rows])

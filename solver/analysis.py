@@ -116,7 +116,11 @@ class Verdict:
 NAMED_SHIFT_SIGMAS = 3.0
 
 
-def verdict_of(decisions: tuple[PriorDecision, ...]) -> Verdict:
+def verdict_of(decisions: tuple[PriorDecision, ...],
+               priors_held_shift: tuple[float, float | None] | None = None) -> Verdict:
+    """Needs attention when a group was pulled beyond 3 prior sigmas; notes for refinements
+    that moved the camera beyond NAMED_SHIFT_SIGMAS (each alone, or ``priors_held_shift``:
+    all refined groups together, mm and sigma)."""
     reasons = tuple(f"{d.quantity}: {d.reason}" for d in decisions if d.pulled)
     notes = tuple(
         f"{d.quantity} refined: the camera is {d.camera_shift_mm:.1f} mm "
@@ -126,6 +130,13 @@ def verdict_of(decisions: tuple[PriorDecision, ...]) -> Verdict:
                                                 "camera's intrinsics file")
         for d in decisions if d.decision == "refined" and d.camera_shift_sigma is not None
         and d.camera_shift_sigma > NAMED_SHIFT_SIGMAS)
+    if not notes and priors_held_shift is not None and priors_held_shift[1] is not None \
+            and priors_held_shift[1] > NAMED_SHIFT_SIGMAS:
+        mm, sigma = priors_held_shift
+        notes = (f"square size and intrinsics refined: together they put the camera {mm:.1f} mm "
+                 f"({sigma:.1f} sigma) from the answer with both held at their priors; the "
+                 "frames determine them, but check the board's printed scale and the camera's "
+                 "intrinsics file",)
     return Verdict("needs attention" if reasons else "ok", reasons, notes)
 
 
@@ -161,6 +172,7 @@ class Analysis:
 def analyse(problem: CalibrationProblem, fit: Fit, *, pose_model: PoseModelChoice | None = None,
             cross_validation: CrossValidation | None = None,
             prior_decisions: tuple[PriorDecision, ...] = (),
+            priors_held_shift: tuple[float, float | None] | None = None,
             extra_findings: tuple[str, ...] = ()) -> Analysis:
     """The diagnostics of ``fit`` (a solution of ``problem``); ``pose_model``,
     ``cross_validation``, ``prior_decisions`` and ``extra_findings`` come from the steps that
@@ -170,7 +182,7 @@ def analyse(problem: CalibrationProblem, fit: Fit, *, pose_model: PoseModelChoic
                     findings(fit) + geometry_findings(observability, fit)
                     + tuple(extra_findings), start_shift_of(fit), robot_error_of(fit),
                     square_prior_of(fit), pose_model, cross_validation, tuple(prior_decisions),
-                    verdict_of(tuple(prior_decisions)))
+                    verdict_of(tuple(prior_decisions), priors_held_shift))
 
 
 #: Board tilts (seen from the camera) spanning less than this let the focal length and the

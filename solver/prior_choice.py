@@ -100,11 +100,14 @@ class PriorDecision:
 @dataclass(frozen=True)
 class PriorChoice:
     """The fit with each group held or refined (``fit``; its ``choice_covariance`` holds the
-    choice's spread), the decisions, and the free fit when it was not kept."""
+    choice's spread), the decisions, the free fit when it was not kept, and, when more than one
+    group was refined, the camera's shift to the answer with every group held at its prior
+    (``priors_held_shift``: mm, sigma on the worst axis; None otherwise)."""
 
     fit: Fit
     decisions: tuple[PriorDecision, ...]
     free_fit: Fit
+    priors_held_shift: tuple[float, float] | None = None
 
 
 @dataclass(frozen=True)
@@ -189,7 +192,19 @@ def hold_or_refine(problem: CalibrationProblem, free: Fit, folds: int, seed: int
     base = dataclasses.replace(base, choice_covariance=spread)
     decisions = tuple(_with_shift(d, base, free if d.decision == "held"
                                   else alternatives.get(d.quantity)) for d in decisions)
-    return PriorChoice(base, decisions, free)
+    refined = [g for g in groups if g.name not in held]
+    combined = None
+    if len(refined) > 1:  # each alone may move the camera little, together more
+        all_held = options
+        for g in refined:
+            all_held = dataclasses.replace(all_held, **g.hold)
+        try:
+            combined_fit = solve(problem, all_held, guess=free.initial_guess)
+            d = _with_shift(decisions[0], base, combined_fit)
+            combined = (d.camera_shift_mm, d.camera_shift_sigma)
+        except ArmcalError:
+            combined = None
+    return PriorChoice(base, decisions, free, combined)
 
 
 def _with_shift(d: PriorDecision, answer: Fit, other: Fit | None) -> PriorDecision:

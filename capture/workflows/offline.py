@@ -236,6 +236,7 @@ def _solve_session(session_dir: Path, request: SolveRequest, ui: UI,
                          "bars are the Jacobian's")
     analysis = analyse(problem, fit, pose_model=pose_model, cross_validation=cv,
                        prior_decisions=priors.decisions,
+                       priors_held_shift=priors.priors_held_shift,
                        extra_findings=notes + cross_validation_findings(cv, fit))
     inputs = {"session": str(Path(session_dir)), "session_id": session.header.session_id,
               "session_content_hash": sp.content_hash,
