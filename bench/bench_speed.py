@@ -202,6 +202,7 @@ from armcal.solver.refine import solve
 from armcal.solver.synthetic import SceneConfig, make_scene
 from armcal.solver.uncertainty import bootstrap
 from armcal.solver.model_choice import choose_pose_model
+from armcal.solver.prior_choice import hold_or_refine
 n, estimate = int(sys.argv[1]), sys.argv[2] == "1"
 problem, _ = make_scene(7, SceneConfig(n_poses=n, kinematic_error_mm=1.5, focal_error=0.01,
                                        robot_sigma_translation_m=0, robot_sigma_rotation_rad=0))
@@ -209,7 +210,8 @@ base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
 t = time.perf_counter()
 result = solve(problem, SolveOptions(estimate_robot_sigma=estimate))
 t_solve = time.perf_counter() - t
-choice = choose_pose_model(problem, result, folds=5)
+held = hold_or_refine(problem, result, folds=5)
+choice = choose_pose_model(problem, held.fit, folds=5)
 t_cv = time.perf_counter() - t - t_solve
 bootstrap(choice.problem, choice.fit, n_resamples=100, workers=2)
 t_boot = time.perf_counter() - t - t_solve - t_cv
