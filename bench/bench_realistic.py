@@ -20,8 +20,8 @@ Estimators, each on the same frames:
   estimated from the data, the square size and the given intrinsics held at their priors unless
   the frames determine them and predict better (armcal.solver.prior_choice), the robot pose
   model chosen by 5-fold cross-validation), with its bootstrap error bars
-  (``--resamples``, common-mode floor included); beside it the same solve with the per-frame
-  pose corrections always kept;
+  (``--resamples``, common-mode floor included); beside it the free fit (every prior group free,
+  the per-frame pose corrections kept: the last release's answer before its pose-model choice);
 - plain BA: least squares over every corner with the robot poses exact, the intrinsics as given,
   the square size free (what most tools do);
 - OpenCV PARK: the closed-form ``calibrateHandEye`` with PnP board poses (nominal square).
@@ -130,7 +130,7 @@ def main() -> None:
             for seed, cfg in cells(args.cells, args.seed, args.exact)]
     print("| cell | setup | frames | tilt deg | arm error mm | focal off | square off | held | "
           "pose model | armcal mm | 1-sigma mm | error / 1-sigma | rot error / 1-sigma | "
-          "CRB mm | corrections only mm | plain BA mm | PARK mm | arm level est. mm/axis | "
+          "CRB mm | free fit mm | plain BA mm | PARK mm | arm level est. mm/axis | "
           "from priors held (sigma) |")
     print("| --- " * 19 + "|")
     for r in rows:
@@ -151,9 +151,9 @@ def main() -> None:
     print("| estimator | median mm | 90th percentile mm | max mm |")
     print("| --- | --- | --- | --- |")
     corr = np.array([r["corr_mm"] for r in rows])
-    for name, v in (("armcal (default: pose model chosen)", e),
-                    ("armcal with pose corrections always", corr), ("plain BA", plain),
-                    ("OpenCV PARK", park)):
+    free = "armcal free fit (every prior free, pose corrections: the last release's answer)"
+    for name, v in (("armcal (default: pose model chosen)", e), (free, corr),
+                    ("plain BA", plain), ("OpenCV PARK", park)):
         print(f"| {name} | {np.median(v):.2f} | {np.percentile(v, 90):.2f} | {v.max():.2f} |")
     best = min(np.median(plain), np.median(park))
     print()

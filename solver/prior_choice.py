@@ -193,18 +193,24 @@ def hold_or_refine(problem: CalibrationProblem, free: Fit, folds: int, seed: int
     decisions = tuple(_with_shift(d, base, free if d.decision == "held"
                                   else alternatives.get(d.quantity)) for d in decisions)
     refined = [g for g in groups if g.name not in held]
-    combined = None
-    if len(refined) > 1:  # each alone may move the camera little, together more
-        all_held = options
-        for g in refined:
-            all_held = dataclasses.replace(all_held, **g.hold)
-        try:
-            combined_fit = solve(problem, all_held, guess=free.initial_guess)
-            d = _with_shift(decisions[0], base, combined_fit)
-            combined = (d.camera_shift_mm, d.camera_shift_sigma)
-        except ArmcalError:
-            combined = None
+    combined = _joint_shift(free, base, refined) if len(refined) > 1 else None
     return PriorChoice(base, decisions, free, combined)
+
+
+def _joint_shift(free: Fit, answer: Fit, groups: list[_Group]) -> tuple[float, float] | None:
+    """(mm, sigma on the worst axis) the camera would move with every group of ``groups`` held
+    at its prior's value, from the free fit's posterior (the conditional mean: exact for a
+    linear model; each group alone was solved): each alone may move the camera little, all
+    together more. None without a covariance."""
+    C = free.covariance
+    sd = _camera_sd_m(answer)
+    if C is None or sd is None:
+        return None
+    g = np.concatenate([grp.judged for grp in groups])
+    delta = np.concatenate([free.parameters[grp.judged] - grp.prior_mean for grp in groups])
+    cam = np.arange(StateIndex.camera_translation.start, StateIndex.camera_translation.stop)
+    shift = C[np.ix_(cam, g)] @ np.linalg.pinv(C[np.ix_(g, g)]) @ delta   # (3,) m
+    return float(np.linalg.norm(shift) * 1e3), float(np.max(np.abs(shift) / sd))
 
 
 def _with_shift(d: PriorDecision, answer: Fit, other: Fit | None) -> PriorDecision:
