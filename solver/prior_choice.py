@@ -43,7 +43,9 @@ from armcal.core.rotations import rotvec_from_matrix
 from armcal.core.schema import stored
 from armcal.core.transforms import rotation_angle_between
 from armcal.solver.fit import Fit
+from armcal.solver.handeye import HandEye
 from armcal.solver.problem import CalibrationProblem
+from armcal.solver.residuals import transforms_of
 from armcal.solver.state_index import N_TRANSFORMS_AND_SCALE, StateIndex
 
 #: A group is determined by the frames when its posterior sd is below this share of its prior's
@@ -172,18 +174,22 @@ def hold_or_refine(problem: CalibrationProblem, free: Fit, folds: int, seed: int
     gains, alternatives = {}, {}
     for g in candidates:  # held where held-out frames refute freeing it
         held_opt = dataclasses.replace(options, **g.hold)
-        try:
-            other = solve(problem, held_opt, guess=free.initial_guess)
-        except ArmcalError:  # cannot be held (too few frames for the rest): stays free
-            continue
+        # the answer with the group held, to first order: the free posterior conditioned on
+        # the prior's value (a solve of its own costs a robust solve; cross-validation steps
+        # from it by one Gauss-Newton step per fold anyway)
+        other = _conditioned(base, g, held_opt)
         try:
             gains[g.name] = _held_out_gain(problem, other, base, folds, seed)
         except ArmcalError:
             gains[g.name] = None
         gain = gains[g.name]  # not measurable (too few frames): the frames' word stands
         if gain is not None and gain[0] < -GAIN_SIGMAS * gain[1]:
+            try:
+                base = solve(problem, held_opt, guess=free.initial_guess)
+            except ArmcalError:  # cannot be held (too few frames for the rest): stays free
+                continue
             held.add(g.name)
-            options, base = held_opt, other
+            options = held_opt
         else:
             alternatives[g.name] = other
     decisions = tuple(_decision(g, j, gains.get(g.name), g.name in held, free, base)
@@ -195,6 +201,40 @@ def hold_or_refine(problem: CalibrationProblem, free: Fit, folds: int, seed: int
     refined = [g for g in groups if g.name not in held]
     combined = _joint_shift(free, base, refined) if len(refined) > 1 else None
     return PriorChoice(base, decisions, free, combined)
+
+
+def _conditioned(fit: Fit, g: _Group, held_options) -> Fit:
+    """``fit`` with group ``g`` held at its prior's value and the transforms (and square size)
+    moved by the conditional mean of its posterior: ``-C_xg C_gg^-1 (g_fit - g_prior)``, the
+    held answer to first order (exact for a linear model). For cross-validation and shifts; the
+    answer itself, when a group is held, is solved."""
+    C = fit.covariance
+    n13 = N_TRANSFORMS_AND_SCALE
+    values = fit.parameters.copy()
+    given = fit.priors.intrinsics if fit.priors is not None and fit.priors.intrinsics is not None \
+        else fit.intrinsics_given
+    if g.name == "intrinsics":
+        target = np.concatenate([[given.K[0, 0], given.K[1, 1], given.K[0, 2], given.K[1, 2]],
+                                 given.dist])[:g.carried.size]
+    else:
+        target = g.prior_mean
+    if C is not None:
+        shift = -C[np.ix_(np.arange(n13), g.carried)] @ np.linalg.pinv(
+            C[np.ix_(g.carried, g.carried)]) @ (values[g.carried] - target)
+        values[:n13] += shift
+    values[g.carried] = target
+    X, Y = transforms_of(values[:12])
+    he = fit.hand_eye
+    square = float(values[StateIndex.scale])
+    intrinsics = given if g.name == "intrinsics" else he.intrinsics
+    return dataclasses.replace(
+        fit, hand_eye=HandEye(he.setup, X, Y, square, intrinsics), options=held_options,
+        parameters=values[:n13] if g.name == "intrinsics" else values,
+        parameter_names=fit.parameter_names[:n13] if g.name == "intrinsics"
+        else fit.parameter_names,
+        covariance=None, square_size_fixed=fit.square_size_fixed or g.name == "square size",
+        intrinsics_refined=fit.intrinsics_refined and g.name != "intrinsics",
+        choice_covariance=None)
 
 
 def _joint_shift(free: Fit, answer: Fit, groups: list[_Group]) -> tuple[float, float] | None:
@@ -227,12 +267,19 @@ def _with_shift(d: PriorDecision, answer: Fit, other: Fit | None) -> PriorDecisi
 
 
 def _camera_sd_m(fit: Fit) -> np.ndarray | None:
-    """(3,) the camera position's 1-sigma (m) from the fit's covariance and choice spread."""
+    """(3,) the camera position's 1-sigma (m) as the error bars give it: the fit's covariance,
+    the arm's common-mode floor (:mod:`armcal.solver.arm_floor`) and the choice spread."""
+    from armcal.solver.arm_floor import floor_covariance, floor_of
+
     if fit.covariance is None:
         return None
-    var = np.diag(fit.covariance)[StateIndex.camera_translation].copy()
+    cam = StateIndex.camera_translation
+    var = np.diag(fit.covariance)[cam].copy()
+    floor = floor_of(fit)
+    if floor is not None:
+        var += np.diag(floor_covariance(_params13(fit), fit.setup, floor, fit.tcp_centre_m))[cam]
     if fit.choice_covariance is not None:
-        var += np.diag(fit.choice_covariance)[StateIndex.camera_translation]
+        var += np.diag(fit.choice_covariance)[cam]
     return np.sqrt(np.maximum(var, 1e-300))
 
 
