@@ -41,11 +41,10 @@ import numpy as np
 from armcal.core.errors import ArmcalError
 from armcal.core.rotations import rotvec_from_matrix
 from armcal.core.schema import stored
-from armcal.core.transforms import rotation_angle_between
+from armcal.core.transforms import T_from_rotvec, rotation_angle_between
 from armcal.solver.fit import Fit
 from armcal.solver.handeye import HandEye
 from armcal.solver.problem import CalibrationProblem
-from armcal.solver.residuals import transforms_of
 from armcal.solver.state_index import N_TRANSFORMS_AND_SCALE, StateIndex
 
 #: A group is determined by the frames when its posterior sd is below this share of its prior's
@@ -223,7 +222,8 @@ def _conditioned(fit: Fit, g: _Group, held_options) -> Fit:
             C[np.ix_(g.carried, g.carried)]) @ (values[g.carried] - target)
         values[:n13] += shift
     values[g.carried] = target
-    X, Y = transforms_of(values[:12])
+    X = T_from_rotvec(values[StateIndex.camera_rotation], values[StateIndex.camera_translation])
+    Y = T_from_rotvec(values[StateIndex.board_rotation], values[StateIndex.board_translation])
     he = fit.hand_eye
     square = float(values[StateIndex.scale])
     intrinsics = given if g.name == "intrinsics" else he.intrinsics
@@ -375,7 +375,7 @@ def _shift_axes(a: Fit, b: Fit) -> np.ndarray:
 
 def _choice_covariance(free: Fit, base: Fit, groups, held: set, decisions) -> np.ndarray | None:
     """(13, 13) spread of the choice, small-angle axes (module docstring)."""
-    from armcal.solver.residuals import left_jacobian
+    from armcal.solver.residuals import left_jacobian  # scipy: only when a group is held
 
     out = np.zeros((13, 13))
     C = free.covariance

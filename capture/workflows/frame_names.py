@@ -7,14 +7,15 @@ from dataclasses import replace
 from pathlib import Path
 
 from armcal.capture.store.calibration_frames import FrameNames, parse_link_to_optical
-from armcal.capture.workflows.config import load_cell
 
 
 def frame_names_from(start: FrameNames, config: Path | None, **options) -> FrameNames:
     """``start`` with the cell config's ``frame_names`` and then the options'
     (``link_to_optical`` as text, the others frame ids; None keeps the one before)."""
     names = start
-    if config is not None:
+    if config is not None:  # the cell config's models (pydantic) load only when one is given
+        from armcal.capture.workflows.config import load_cell
+
         names = load_cell(config).frame_names.frame_names(names)
     link = options.pop("link_to_optical", None)
     names = names.with_(**options)
