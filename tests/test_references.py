@@ -22,7 +22,7 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 TOP = ("core", "solver", "drivers", "capture", "configs", "tests", "bench", "docs")
-SKIP = {".git", "build", "dist", "__pycache__"}
+SKIP = {".git", "build", "dist", "__pycache__", ".venv", "venv", ".tox", ".pytest_cache"}
 DOTTED = re.compile(r"(?<![\w./-])armcal(?:\.[A-Za-z_]\w*)+")
 #: The same names without the ``armcal.`` prefix (``capture.store.verify``), not file names.
 RELATIVE = re.compile(r"(?<![\w./-])(?:core|solver|drivers|capture)(?:\.[A-Za-z_]\w*)+"
