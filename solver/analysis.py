@@ -15,7 +15,7 @@ Every part the calibration file shows is a section of it (:mod:`armcal.core.sche
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import ClassVar, Literal
 
 import numpy as np
 
@@ -103,7 +103,7 @@ class Verdict:
     ``notes``: what the verdict says without needing attention (a refinement that moved the
     camera beyond 3 of its sigmas from the answer with its prior held)."""
 
-    status: str = stored()
+    status: Literal["ok", "needs attention"] = stored()
     reasons: tuple[str, ...] = stored(default=())
     notes: tuple[str, ...] = stored(default=())
 

@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 
@@ -82,8 +83,8 @@ class PriorDecision:
             Jacobian's, choice spread included).
     """
 
-    quantity: str = stored()
-    decision: str = stored()
+    quantity: Literal["square size", "intrinsics"] = stored()
+    decision: Literal["held", "refined"] = stored()
     reason: str = stored()
     pull_sigmas: float | None = stored(decimals=3, default=None)
     posterior_over_prior: float | None = stored(decimals=3, default=None)

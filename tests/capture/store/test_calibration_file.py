@@ -85,6 +85,10 @@ def _mapping(solved):
     (lambda d: d["uncertainty"]["T_base_camera"].__setitem__("translation_std_mm", [1, 2]),
      r"'uncertainty.T_base_camera.translation_std_mm' must be finite numbers of shape \(3,\)"),
     (lambda d: d.__setitem__("format", "other-tool"), r"not an armcal calibration"),
+    (lambda d: d["verdict"].__setitem__("status", "fine"),
+     r"'verdict.status' must be one of ok, needs attention, got 'fine'"),
+    (lambda d: d["prior_decisions"][0].__setitem__("decision", "maybe"),
+     r"'prior_decisions\[0\].decision' must be one of held, refined"),
 ])
 def test_bad_files_name_the_key(solved, edit, message):
     data = _mapping(solved)
